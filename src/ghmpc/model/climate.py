@@ -1,0 +1,404 @@
+"""Greenhouse climate model: heat, vapour and CO2 balances as named fluxes (SPEC §2).
+
+The equations are written once, with CasADi operations, in :func:`greenhouse_rhs`. They follow
+the GES model (Ward 2019, doi:10.5281/zenodo.2594716), itself after Pieters & Deltour (2000) and
+Vanthoor (2011), as used by Wadinger et al. (ECC 2025). Flux names read
+``<quantity>_<from>_<to>``; heat flows are W for the whole greenhouse, mass flows of vapour and
+CO2 are kg m⁻³ s⁻¹ of greenhouse air.
+
+States (SPEC §1.2), in order: ``t_cover, t_air, t_veg, t_medium, t_tray, t_floor, t_soil`` [K],
+``c_w`` vapour density [kg m⁻³], ``c_co2`` CO2 density [kg m⁻³], ``x_sdw, x_nsdw`` [g m⁻²].
+
+Disturbances (canonical layout, :data:`DISTURBANCES`): outdoor air temperature [°C], sky
+temperature [°C], wind speed [m s⁻¹] (in the faithful variant: whatever number the reference
+feeds, i.e. km/h), relative humidity [%], solar elevation [°], direct and diffuse sunlight on
+the whole cover [W] (plane-of-array irradiance times surface area, summed over surfaces).
+
+Inputs: fan [m³ s⁻¹], heater [W], humidifier [l h⁻¹], CO2 generator [kg h⁻¹] (physical units;
+:mod:`ghmpc.model.model` converts percent signals).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+
+from ghmpc.model.geometry import Geometry
+from ghmpc.model.lettuce import lettuce_rates
+from ghmpc.model.parameters import (
+    LettuceParameters,
+    PhysicalConstants,
+    SurfaceProperties,
+    Variant,
+)
+
+T_K = 273.15
+
+STATES: tuple[str, ...] = (
+    "t_cover", "t_air", "t_veg", "t_medium", "t_tray", "t_floor", "t_soil",
+    "c_w", "c_co2", "x_sdw", "x_nsdw",
+)
+STATE_UNITS: tuple[str, ...] = ("K",) * 7 + ("kg m-3", "kg m-3", "g m-2", "g m-2")
+DISTURBANCES: tuple[str, ...] = (
+    "t_out", "t_sky", "wind", "rh_out", "sun_elevation", "sun_direct", "sun_diffuse",
+)
+DISTURBANCE_UNITS: tuple[str, ...] = ("°C", "°C", "m s-1", "%", "°", "W", "W")
+INPUTS: tuple[str, ...] = ("fan", "heater", "humidifier", "co2")
+
+# Smoothing constants of the C1 corrections (SPEC §7 C1)
+EPS_DT = 1e-3  # K
+EPS_SQRT = 1e-12
+EPS_GR = 1e-6
+
+
+@dataclass(frozen=True)
+class ModelContext:
+    """Everything fixed at build time: geometry, parameters, variant."""
+
+    geometry: Geometry
+    constants: PhysicalConstants
+    surfaces: SurfaceProperties
+    lettuce: LettuceParameters
+    variant: Variant
+
+
+def saturation_vapour_density(t: Any) -> Any:
+    """Saturation vapour density of air at temperature ``t`` [K]. [kg m⁻³]
+
+    ``exp(11.56 − 4030/(T_C + 235))`` (a saturation specific humidity) times a linear fit of the
+    air density ``−0.0046 T_C + 1.2978`` (SPEC §2.1; GES).
+    """
+    tc = t - T_K
+    return ca.exp(11.56 - 4030.0 / (tc + 235.0)) * (-0.0046 * tc + 1.2978)
+
+
+def greenhouse_rhs(x: Any, a: Any, d: Any, ctx: ModelContext) -> tuple[list[Any], dict[str, Any]]:
+    """State derivative and named fluxes of the climate + crop model.
+
+    Parameters
+    ----------
+    x
+        State vector (11), see module docstring.
+    a
+        Physical actuation (4): fan [m³ s⁻¹], heater [W], humidifier [l h⁻¹], CO2 [kg h⁻¹].
+    d
+        Disturbance vector (7), canonical layout.
+    ctx
+        Geometry, parameters and variant.
+
+    Returns
+    -------
+    (list of 11 derivatives, dict of named fluxes and intermediates)
+    """
+    k, s, lp, v, geo = ctx.constants, ctx.surfaces, ctx.lettuce, ctx.variant, ctx.geometry
+    smooth = v.smooth_numerics
+    t_c, t_i, t_v, t_m, t_p, t_f, t_s1, c_w, c_c, x_sdw, x_nsdw = (x[j] for j in range(11))
+    r_fan, q_heater, hum_lph, co2_kgph = (a[j] for j in range(4))
+    t_ext = d[0] + T_K
+    t_sky = d[1] + T_K
+    wind = d[2]
+    rh = d[3] / 100.0
+    elev = d[4]
+    sun_dir = d[5]
+    sun_dif = d[6]
+
+    def absdiff(z: Any) -> Any:
+        return ca.sqrt(z * z + EPS_DT**2) if smooth else ca.fabs(z)
+
+    # ---- geometry-derived areas (SPEC §1.6)
+    a_f = geo.floor_area
+    a_cov = geo.cover_area
+    a_roof = geo.roof_area
+    vol = geo.volume
+    p_v = s.cultivated_fraction
+    a_c = p_v * a_f  # cultivated = plant = mat = tray area
+    a_p = a_m = a_c
+    f_cov_floor = a_f / a_roof * (1 - p_v)
+
+    # ---- auxiliary quantities (SPEC §2.1)
+    c_w_ext = rh * saturation_vapour_density(t_ext)
+    p_w = c_w * k.r_gas * t_i / k.m_water
+    rho_i = ((k.p_atm - p_w) * k.m_air + p_w * k.m_water) / (k.r_gas * t_i)
+    lai = ca.fmin(lp.c_lar * x_sdw, lp.lai_max)
+    c_ce = 4e-4 * k.m_co2 * k.p_atm / (k.r_gas * t_ext)
+    c_ppm = c_c * k.r_gas * t_i / (k.m_co2 * k.p_atm) * 1e6
+    cap_air = vol * rho_i * k.c_air
+
+    # ---- convection (SPEC §2.2)
+    v_i = k.ias + r_fan / geo.cross_section
+
+    def conv(dchar: float, area: Any, t1: Any, t2: Any, vel: Any, c: Any = None):
+        gr = k.g * dchar**3 / (t1 * k.nu**2) * absdiff(t1 - t2)
+        if smooth:
+            gr = gr + EPS_GR
+        re = vel * dchar / k.nu
+        nu_g = ca.if_else(gr < 1e5, 0.5 * gr**0.25, 0.13 * gr**0.33)
+        nu_r = ca.if_else(re < 2e4, 0.6 * re**0.5, 0.032 * re**0.8)
+        free = nu_g > nu_r
+        if smooth:
+            nu = ca.if_else(free, nu_g, nu_r)
+            sh = ca.if_else(free, nu * k.lewis**0.25, nu * k.lewis**0.33)
+        else:
+            # the reference's selection, whose derivative carries 0·∞ = NaN (SPEC §8 G)
+            nu = free * nu_g + (1 - free) * nu_r
+            sh = nu * (free * k.lewis**0.25 + (1 - free) * k.lewis**0.33)
+        q_v = area * nu * k.lam * (t1 - t2) / dchar
+        q_p = None
+        if c is not None:
+            q_p = (area * k.h_fg / (rho_i * k.c_air) * sh / k.lewis * k.lam / dchar
+                   * (c - saturation_vapour_density(t2)))
+        return q_v, q_p, nu
+
+    q_conv_out_cover, _, _ = conv(s.d_cover, a_cov, t_ext, t_c, wind)
+    q_conv_air_cover, qp_c, _ = conv(s.d_cover, a_cov, t_i, t_c, v_i, c_w)
+    q_lat_air_cover = ca.fmax(qp_c, 0.0)
+    q_conv_air_floor, qp_f, _ = conv(s.d_floor, a_f, t_i, t_f, v_i, c_w)
+    q_lat_air_floor = ca.fmax(qp_f, 0.0)
+    q_conv_air_veg, _, nu_iv = conv(s.d_veg, lai * a_p, t_i, t_v, v_i)
+    h_v = nu_iv * k.lam / s.d_veg
+    wet = s.mat_wet_fraction
+    q_conv_air_mat, qp_m, _ = conv(s.d_mat, (1 - wet) * a_m, t_i, t_m, v_i, c_w)
+    q_lat_air_mat = qp_m * wet / (1 - wet)
+    q_conv_air_tray, q_lat_air_tray, _ = conv(s.d_tray, a_c, t_i, t_p, v_i, c_w)
+
+    # ---- far-infrared radiation (SPEC §2.3)
+    phi = 1 - f_cov_floor
+    f_fc = 1 - p_v
+    f_fp = p_v
+    f_vc = 0.5
+    f_vm = 0.5
+    f_pf = 1.0
+    f_cv = ca.fmin(phi * lai, phi)
+    f_cm = ca.fmax(phi * (1 - lai), 0.0)
+    f_mc = ca.fmax(1 - lai, 0.0)
+    f_mv = 1 - f_mc
+    a_vvf = ca.fmin(lai * p_v * a_f, p_v * a_f)
+
+    def rad(e1, e2, r1, r2, f12, f21, area, t1, t2):  # type: ignore[no-untyped-def]
+        return e1 * e2 / (1 - r1 * r2 * f12 * f21) * k.sigma * area * f12 * (t1**4 - t2**4)
+
+    eci, rci = s.eps_cover_in, s.rho_cover_in
+    q_rad_cover_sky = rad(s.eps_cover_out, 1.0, 0.0, 0.0, 1.0, 0.0, a_cov, t_c, t_sky)
+    q_rad_cover_floor = rad(eci, s.eps_floor, rci, s.rho_floor, f_cov_floor, f_fc, a_roof, t_c, t_f)
+    q_rad_floor_cover = rad(s.eps_floor, eci, s.rho_floor, rci, f_fc, f_cov_floor, a_f, t_f, t_c)
+    q_rad_tray_floor = rad(s.eps_tray, s.eps_floor, s.rho_tray, s.rho_floor, f_pf, f_fp, a_c, t_p, t_f)
+    q_rad_floor_tray = rad(s.eps_floor, s.eps_tray, s.rho_floor, s.rho_tray, f_fp, f_pf, a_f, t_f, t_p)
+    # canopy and mat pairs
+    q_rad_veg_cover = rad(s.eps_veg, eci, s.rho_veg, rci, f_vc, f_cv, a_vvf, t_v, t_c)
+    q_rad_veg_mat = rad(s.eps_veg, s.eps_mat, s.rho_veg, s.rho_mat, f_vm, f_mv, a_vvf, t_v, t_m)
+    q_rad_mat_cover = rad(s.eps_mat, eci, s.rho_mat, rci, f_mc, f_cm, a_m, t_m, t_c)
+    if v.reciprocal_radiation:
+        # B1: each pair once, from the inner surface's side, applied with opposite signs
+        q_rad_cover_veg = -q_rad_veg_cover
+        q_rad_cover_mat = -q_rad_mat_cover
+        q_rad_mat_veg = -q_rad_veg_mat
+        q_rad_cover_floor = -q_rad_floor_cover
+        q_rad_tray_floor = -q_rad_floor_tray
+    else:
+        q_rad_cover_veg = rad(eci, s.eps_veg, rci, s.rho_veg, f_cv, f_vc, a_roof, t_c, t_v)
+        q_rad_cover_mat = rad(eci, s.eps_mat, rci, s.rho_mat, f_cm, f_mc, a_roof, t_c, t_m)
+        q_rad_mat_veg = rad(s.eps_mat, s.eps_veg, s.rho_mat, s.rho_veg, f_mv, f_vm, a_m, t_m, t_v)
+
+    # ---- conduction (SPEC §2.4)
+    q_cond_floor_soil = a_f * s.k_floor / s.l_floor * (t_f - t_s1)
+    q_cond_soil_deep = a_f * s.k_soil / s.l_soil * (t_s1 - k.t_deep_soil)
+    q_cond_mat_tray = a_m * s.k_tray / s.l_mat * (t_m - t_p)
+
+    # ---- ventilation: leakage through cracks plus fan (SPEC §2.5, Awbi ch. 3)
+    h_wall = geo.wall_height
+    v_h = wind * s.wind_terrain_c * h_wall**s.wind_terrain_a
+    cda = s.c_discharge * s.crack_area
+    if smooth:
+        # C1: Q_w written analytically (rho_i cancels), sqrt of a smoothed |dT|
+        flow_wind = cda * ca.sqrt(s.c_pressure) * ca.sqrt(v_h * v_h + EPS_SQRT)
+        dp_stack = rho_i * k.g * h_wall * absdiff(t_i - t_ext) / t_i
+        flow_stack = cda * ca.sqrt(2 * dp_stack / rho_i + EPS_SQRT)
+        flow_leak = ca.sqrt(flow_wind**2 + flow_stack**2 + EPS_SQRT)
+    else:
+        dp_wind = s.c_pressure * 0.5 * rho_i * v_h**2
+        dp_stack = rho_i * k.g * h_wall * ca.fabs(t_i - t_ext) / t_i
+        flow_wind = cda * ca.sqrt(2 * dp_wind / rho_i)
+        flow_stack = cda * ca.sqrt(2 * dp_stack / rho_i)
+        flow_leak = ca.sqrt(flow_wind**2 + flow_stack**2)
+    r_min = s.crack_length * flow_leak / vol  # 350 m of 1 m cracks
+    r_air = r_min + r_fan / vol
+    q_vent_air_out = r_air * vol * rho_i * k.c_air * (t_i - t_ext)
+    mv_air_out = r_air * (c_w - c_w_ext)
+    mc_air_out = r_air * (c_c - c_ce)
+
+    # ---- solar radiation (SPEC §2.6)
+    tau_nir, tau_vis = s.tau_nir, s.tau_vis
+    int_r_nir = tau_nir * 0.5 * sun_dir
+    int_f_nir = tau_nir * 0.5 * sun_dif
+    int_r_vis = tau_vis * 0.5 * sun_dir
+    int_f_vis = tau_vis * 0.5 * sun_dif
+    q_sun_cover = s.alpha_cover * (sun_dir + sun_dif)
+    q_sun_air = k.a_obs * (int_r_nir + int_f_nir + int_r_vis + int_f_vis)
+    th = ca.fmax(elev, 0.0) if smooth else elev
+    k_r_nir = 0.25 + 0.38 * ca.exp(-0.12 * th)
+    av_r_nir = 0.67 - 0.06 * ca.exp(-0.08 * th) - (0.68 - 0.5 * ca.exp(-0.11 * th)) * ca.exp(
+        -k_r_nir * lai
+    )
+    k_r_vis = 0.88 + 2.6 * ca.exp(-0.18 * th)
+    av_r_vis = 0.94 - 0.95 * ca.exp(-k_r_vis * lai)
+    av_f_nir = 0.65 - 0.65 * ca.exp(-0.27 * lai)
+    av_f_vis = 0.95 - 0.9 * ca.exp(-0.85 * lai)
+    am_f_nir = 0.05 + 0.91 * ca.exp(-0.5 * lai)
+    am_r_nir = 0.05 + 0.06 * ca.exp(-0.08 * th) + (0.92 - 0.53 * ca.exp(-0.18 * th)) * ca.exp(
+        -(0.48 + 0.54 * ca.exp(-0.13 * th)) * lai
+    )
+    f_c = a_p / a_f
+    f_nc = (a_f - a_p) / a_f
+    inner = 1 - k.a_obs
+    q_sun_veg_nir = inner * f_c * (int_r_nir * av_r_nir + int_f_nir * av_f_nir)
+    q_sun_veg_vis = inner * f_c * (int_r_vis * av_r_vis + int_f_vis * av_f_vis)
+    q_sun_mat_nir = inner * f_c * (int_r_nir * am_r_nir + int_f_nir * am_f_nir)
+    q_sun_floor_nir = inner * s.alpha_floor * f_nc * (int_r_nir + int_f_nir)
+    if v.vis_in_energy_balance:
+        # B8: VIS absorbed by the canopy heats it; VIS passing the canopy heats mat and floor
+        q_sun_veg_heat = q_sun_veg_nir + q_sun_veg_vis
+        q_sun_mat = q_sun_mat_nir + s.alpha_mat_vis * inner * f_c * (
+            int_r_vis * (1 - av_r_vis) + int_f_vis * (1 - av_f_vis)
+        )
+        q_sun_floor = q_sun_floor_nir + inner * s.alpha_floor * f_nc * (int_r_vis + int_f_vis)
+    else:
+        q_sun_veg_heat = q_sun_veg_nir
+        q_sun_mat = q_sun_mat_nir
+        q_sun_floor = q_sun_floor_nir
+
+    # ---- transpiration (SPEC §2.7, Stanghellini-type)
+    q_sun_int = inner * f_c * (int_r_nir + int_f_nir + int_r_vis + int_f_vis)
+    csat_v = saturation_vapour_density(t_v)
+    x_a = c_w / rho_i
+    x_v = csat_v / rho_i
+    vpd = k.p_atm * (x_v / (x_v + 0.622) - x_a / (x_a + 0.622))
+    xi = ca.exp(-0.24 * lai)
+    av_short = 0.83 * (1 - 0.70 * xi) * (1 + 0.58 * xi**2) * (0.88 - xi**2 + 0.12 * xi ** (8 / 3))
+    lai_div = ca.fmax(lai, 1e-9) if smooth else lai  # C3
+    i_leaf = q_sun_int * av_short / (2 * lai_div)
+    r_co2 = 1 + (i_leaf > 0) * 6.1e-7 * (c_ppm - 200) ** 2
+    vpd_kpa = vpd / 1000
+    r_vpd = ca.if_else(vpd_kpa < 0.8, 1 + 4.3 * vpd_kpa**2, 3.8)
+    r_st = (82 * (q_sun_int + 4.3) / (q_sun_int + 0.54) * (1 + 0.023 * (t_v - T_K - 24.5) ** 2)
+            * r_co2 * r_vpd)
+    h_l = 2 * lai * k.h_fg / (rho_i * k.c_air) / (
+        k.lewis ** (2 / 3) / h_v + r_st / (rho_i * k.c_air)
+    )
+    q_transp_veg_air = ca.fmax(a_p * h_l * (csat_v - c_w), 0.0)
+
+    # ---- mass sources (SPEC §2.8)
+    mv_humidifier = hum_lph * k.rho_water / 1000.0 / (3600.0 * vol)
+    mc_generator = co2_kgph / (3600.0 * k.n_z * vol)
+    u_t = t_i - T_K
+    par = q_sun_veg_vis / (k.e_photon * k.avogadro * a_p)
+    u_par = par * k.planck * k.c_light / k.par_wavelength * k.avogadro
+    crop = lettuce_rates(
+        x_sdw, x_nsdw, u_t, u_par, c_ppm, lp,
+        compensation_point_40ppm=v.compensation_point_40ppm, smooth=smooth,
+    )
+    mc_resp = k.m_co2 / k.m_carb * a_p / vol * crop["f_resp"] / 1000.0
+    mc_phot = a_p / vol * crop["f_phot"] / 1000.0 if v.photosynthetic_uptake else 0.0 * c_c
+    q_humidifier_air = (
+        -k.h_fg * mv_humidifier * vol if v.humidifier_latent_cooling else 0.0 * t_i
+    )
+
+    # ---- heat capacities (SPEC §2.9)
+    cap_cover = a_cov * s.cap_cover
+    cap_veg = s.c_veg * a_p * s.veg_surface_density
+    cap_mat = a_m * s.cap_mat
+    cap_tray = a_c * s.cap_tray
+    cap_floor = s.density_floor * a_f * s.c_floor * s.l_floor
+    cap_soil = s.density_soil * s.c_soil * s.l_soil * a_f
+
+    # ---- balances (SPEC §2.9)
+    net_cover = (q_conv_air_cover + q_lat_air_cover - q_rad_cover_floor - q_rad_cover_veg
+                 - q_rad_cover_mat + q_conv_out_cover - q_rad_cover_sky + q_sun_cover)
+    net_air = (-q_conv_air_mat - q_conv_air_veg - q_conv_air_floor - q_conv_air_cover
+               - q_vent_air_out - q_conv_air_tray + q_sun_air + q_heater + q_humidifier_air)
+    net_veg = q_conv_air_veg - q_rad_veg_cover - q_rad_veg_mat + q_sun_veg_heat - q_transp_veg_air
+    net_mat = (q_conv_air_mat + q_lat_air_mat - q_rad_mat_veg - q_rad_mat_cover - q_cond_mat_tray
+               + q_sun_mat)
+    net_tray = q_cond_mat_tray + q_conv_air_tray + q_lat_air_tray - q_rad_tray_floor
+    net_floor = (q_conv_air_floor + q_lat_air_floor - q_rad_floor_cover - q_rad_floor_tray
+                 - q_cond_floor_soil + q_sun_floor)
+    net_soil = q_cond_floor_soil - q_cond_soil_deep
+    latent_to_surfaces = q_lat_air_cover + q_lat_air_floor + q_lat_air_mat + q_lat_air_tray
+    dc_w = (q_transp_veg_air - latent_to_surfaces) / (vol * k.h_fg) - mv_air_out + mv_humidifier
+    dc_c = mc_generator - mc_air_out + mc_resp - mc_phot
+
+    xdot = [
+        net_cover / cap_cover,
+        net_air / cap_air,
+        net_veg / cap_veg,
+        net_mat / cap_mat,
+        net_tray / cap_tray,
+        net_floor / cap_floor,
+        net_soil / cap_soil,
+        dc_w,
+        dc_c,
+        crop["dx_sdw"],
+        crop["dx_nsdw"],
+    ]
+    fluxes: dict[str, Any] = {
+        # heat [W]
+        "q_conv_out_cover": q_conv_out_cover,
+        "q_conv_air_cover": q_conv_air_cover,
+        "q_lat_air_cover": q_lat_air_cover,
+        "q_conv_air_floor": q_conv_air_floor,
+        "q_lat_air_floor": q_lat_air_floor,
+        "q_conv_air_veg": q_conv_air_veg,
+        "q_conv_air_mat": q_conv_air_mat,
+        "q_lat_air_mat": q_lat_air_mat,
+        "q_conv_air_tray": q_conv_air_tray,
+        "q_lat_air_tray": q_lat_air_tray,
+        "q_rad_cover_sky": q_rad_cover_sky,
+        "q_rad_cover_floor": q_rad_cover_floor,
+        "q_rad_cover_veg": q_rad_cover_veg,
+        "q_rad_cover_mat": q_rad_cover_mat,
+        "q_rad_veg_cover": q_rad_veg_cover,
+        "q_rad_veg_mat": q_rad_veg_mat,
+        "q_rad_mat_cover": q_rad_mat_cover,
+        "q_rad_mat_veg": q_rad_mat_veg,
+        "q_rad_tray_floor": q_rad_tray_floor,
+        "q_rad_floor_cover": q_rad_floor_cover,
+        "q_rad_floor_tray": q_rad_floor_tray,
+        "q_cond_floor_soil": q_cond_floor_soil,
+        "q_cond_soil_deep": q_cond_soil_deep,
+        "q_cond_mat_tray": q_cond_mat_tray,
+        "q_vent_air_out": q_vent_air_out,
+        "q_sun_cover": q_sun_cover,
+        "q_sun_air": q_sun_air,
+        "q_sun_veg_nir": q_sun_veg_nir,
+        "q_sun_veg_vis": q_sun_veg_vis,
+        "q_sun_veg_heat": q_sun_veg_heat,
+        "q_sun_mat": q_sun_mat,
+        "q_sun_floor": q_sun_floor,
+        "q_sun_int": q_sun_int,
+        "q_transp_veg_air": q_transp_veg_air,
+        "q_heater": q_heater,
+        "q_humidifier_air": q_humidifier_air,
+        # vapour and CO2 [kg m-3 s-1]
+        "mv_air_out": mv_air_out,
+        "mv_humidifier": mv_humidifier,
+        "mc_air_out": mc_air_out,
+        "mc_generator": mc_generator,
+        "mc_resp": mc_resp,
+        "mc_phot": mc_phot,
+        # heat capacities [J/K]
+        "cap_cover": cap_cover, "cap_air": cap_air, "cap_veg": cap_veg, "cap_mat": cap_mat,
+        "cap_tray": cap_tray, "cap_floor": cap_floor, "cap_soil": cap_soil,
+        # intermediates
+        "rho_air": rho_i, "p_w": p_w, "c_w_out": c_w_ext, "c_co2_out": c_ce, "co2_ppm": c_ppm,
+        "lai": lai, "v_air": v_i, "v_wind_h": v_h, "dp_stack": dp_stack, "flow_wind": flow_wind,
+        "flow_stack": flow_stack, "flow_leak": flow_leak, "r_air": r_air, "h_v": h_v, "vpd": vpd,
+        "av_short": av_short, "i_leaf": i_leaf, "r_st": r_st, "h_l": h_l, "f_cov_veg": f_cv,
+        "f_cov_mat": f_cm, "par": par, "u_par": u_par,
+        "av_r_nir": av_r_nir, "av_f_nir": av_f_nir, "av_r_vis": av_r_vis, "av_f_vis": av_f_vis,
+        "am_r_nir": am_r_nir, "am_f_nir": am_f_nir,
+        "r_gr": crop["r_gr"], "gamma": crop["gamma"], "epsilon": crop["epsilon"],
+        "g_co2": crop["g_co2"], "f_resp": crop["f_resp"], "f_phot_max": crop["f_phot_max"],
+        "f_phot": crop["f_phot"],
+    }
+    return xdot, fluxes

@@ -1,0 +1,205 @@
+"""The one greenhouse model object: CasADi Functions consumed by simulator, MPC and tests.
+
+>>> from ghmpc.model import GreenhouseModel
+>>> m = GreenhouseModel()                      # corrected variant, default gable
+>>> xdot = m.ode(m.x0(), [0, 0, 0, 0], m.example_disturbance())
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from ghmpc.errors import ParameterError
+from ghmpc.model.actuators import ActuatorSet, size_actuators
+from ghmpc.model.climate import (
+    DISTURBANCES,
+    INPUTS,
+    STATES,
+    T_K,
+    ModelContext,
+    greenhouse_rhs,
+)
+from ghmpc.model.geometry import Geometry, make_geometry
+from ghmpc.model.parameters import (
+    CORRECTED,
+    LettuceParameters,
+    PhysicalConstants,
+    SurfaceProperties,
+    Variant,
+)
+
+#: Module default initial state (SPEC §1.2): 500 g/m² fresh weight seedlings.
+X_INIT: tuple[float, ...] = (
+    293.15, 285.15, 285.15, 285.15, 285.15, 285.15, 285.15, 0.0085, 7.5869e-4, 15.0, 35.0,
+)
+N_X = len(STATES)
+N_U = len(INPUTS)
+N_D = len(DISTURBANCES)
+#: Length of the reference's disturbance layout (SPEC §1.4).
+N_SLOTS = 18
+
+
+@dataclass(frozen=True)
+class GreenhouseModel:
+    """Greenhouse climate + lettuce model for one greenhouse.
+
+    Parameters
+    ----------
+    geometry
+        Shape and dimensions; default: the reference's 25 × 10 × 4 m gable, 30° roof,
+        with the reference's formulas when ``variant.true_geometry`` is off.
+    actuators
+        Actuator maxima and power; default: sized from the geometry.
+    variant
+        Which corrections of the reference are on (:data:`~ghmpc.model.parameters.CORRECTED`
+        by default).
+    """
+
+    geometry: Geometry | None = None
+    actuators: ActuatorSet | None = None
+    variant: Variant = CORRECTED
+    constants: PhysicalConstants = field(default_factory=PhysicalConstants)
+    surfaces: SurfaceProperties = field(default_factory=SurfaceProperties)
+    lettuce: LettuceParameters = field(default_factory=LettuceParameters)
+
+    def __post_init__(self) -> None:
+        if self.geometry is None:
+            object.__setattr__(
+                self, "geometry", make_geometry("gable", faithful=not self.variant.true_geometry)
+            )
+        if self.geometry.faithful and self.variant.true_geometry:  # type: ignore[union-attr]
+            raise ParameterError(
+                "geometry", "faithful gable", "true geometry for this variant",
+                "build the geometry with faithful=False, or use a variant with true_geometry=False",
+            )
+        if self.actuators is None:
+            object.__setattr__(
+                self, "actuators",
+                size_actuators(self.geometry, c_air=self.constants.c_air,  # type: ignore[arg-type]
+                               rho_air0=self.constants.rho_air0),
+            )
+
+    # ------------------------------------------------------------------ symbolic core
+    @property
+    def context(self) -> ModelContext:
+        return ModelContext(self.geometry, self.constants, self.surfaces, self.lettuce,  # type: ignore[arg-type]
+                            self.variant)
+
+    @cached_property
+    def _symbolic(self) -> tuple[ca.SX, ca.SX, ca.SX, list[ca.SX], dict[str, ca.SX]]:
+        x = ca.SX.sym("x", N_X)
+        u = ca.SX.sym("u", N_U)
+        d = ca.SX.sym("d", N_D)
+        a = self.actuation(u)
+        xdot, fluxes = greenhouse_rhs(x, a, d, self.context)
+        return x, u, d, xdot, fluxes
+
+    def actuation(self, u_pct: ca.SX) -> ca.SX:
+        """Physical actuation ``clip(u, 0, 100)/100 · a_max`` (SPEC §1.3)."""
+        maxima = ca.DM(self.actuators.maxima)  # type: ignore[union-attr]
+        return ca.fmin(ca.fmax(u_pct, 0), 100) / 100 * maxima
+
+    @cached_property
+    def ode(self) -> ca.Function:
+        """``ode(x[11], u[4] %, d[7]) -> xdot[11]`` per second."""
+        x, u, d, xdot, _ = self._symbolic
+        return ca.Function("greenhouse_ode", [x, u, d], [ca.vertcat(*xdot)],
+                           ["x", "u", "d"], ["xdot"])
+
+    @cached_property
+    def flux_names(self) -> tuple[str, ...]:
+        return tuple(self._symbolic[4])
+
+    @cached_property
+    def flux_function(self) -> ca.Function:
+        """``fluxes(x, u, d) -> {name: value}`` with all named fluxes and intermediates."""
+        x, u, d, _, fl = self._symbolic
+        names = list(fl)
+        outs = [ca.SX(fl[n]) if not isinstance(fl[n], ca.SX) else fl[n] for n in names]
+        return ca.Function("greenhouse_fluxes", [x, u, d], outs, ["x", "u", "d"], names)
+
+    def fluxes(self, x: np.ndarray, u: np.ndarray, d: np.ndarray) -> dict[str, float]:
+        """Numeric fluxes at one point."""
+        res = self.flux_function(x=ca.DM(x), u=ca.DM(u), d=ca.DM(d))
+        return {k: float(v) for k, v in res.items()}
+
+    @cached_property
+    def jacobian_x(self) -> ca.Function:
+        """``jac(x, u, d) -> d xdot / d x`` (11 × 11), exact, by CasADi AD."""
+        x, u, d, xdot, _ = self._symbolic
+        return ca.Function("greenhouse_jac_x", [x, u, d], [ca.jacobian(ca.vertcat(*xdot), x)])
+
+    # ------------------------------------------------------------------ reference layout
+    def disturbance_from_slots(self, slots: ca.SX | np.ndarray) -> ca.SX:
+        """Map the reference's 18-slot climate vector (SPEC §1.4) onto the canonical layout.
+
+        Slots 5..10 are direct and 11..16 diffuse plane-of-array irradiance on the six gable
+        planes, weighted by the plane areas; slot 17 (price) is not part of the dynamics.
+        """
+        areas = self.geometry.areas  # type: ignore[union-attr]
+        if len(areas) != 6:
+            raise ParameterError("geometry", self.geometry.shape, "a 6-plane gable for the 18-slot layout")  # type: ignore[union-attr]
+        s = slots
+        sun_dir = sum(areas[j] * s[5 + j] for j in range(6))
+        sun_dif = sum(areas[j] * s[11 + j] for j in range(6))
+        return ca.vertcat(s[0], s[1], s[2], s[3], s[4], sun_dir, sun_dif)
+
+    @cached_property
+    def ode_slots(self) -> ca.Function:
+        """``ode_slots(x, u, p[18]) -> xdot``: the model on the reference's climate layout."""
+        x = ca.SX.sym("x", N_X)
+        u = ca.SX.sym("u", N_U)
+        p = ca.SX.sym("p", N_SLOTS)
+        return ca.Function("greenhouse_ode_slots", [x, u, p],
+                           [self.ode(x, u, self.disturbance_from_slots(p))], ["x", "u", "p"], ["xdot"])
+
+    # ------------------------------------------------------------------ helpers
+    def x0(self, seed_fresh_weight: float | None = None) -> np.ndarray:
+        """Initial state: the module default (SPEC §1.2), with seedlings of
+        ``seed_fresh_weight`` [g m⁻² fresh] when given (split 30/70 into SDW/NSDW)."""
+        x = np.array(X_INIT, dtype=float)
+        if seed_fresh_weight is not None:
+            x[9:11] = seed_dry_weights(seed_fresh_weight, self.lettuce)
+        return x
+
+    @staticmethod
+    def example_disturbance(
+        t_out: float = 5.0, rh: float = 80.0, wind: float = 2.0, sun_direct: float = 0.0,
+        sun_diffuse: float = 0.0, elevation: float = -20.0, t_sky: float | None = None,
+    ) -> np.ndarray:
+        """A canonical disturbance vector (defaults: SPEC §8 checkpoint A night)."""
+        return np.array([t_out, t_out if t_sky is None else t_sky, wind, rh, elevation,
+                         sun_direct, sun_diffuse], dtype=float)
+
+    def describe(self) -> dict[str, object]:
+        """Settings for reports."""
+        return {
+            "variant": self.variant.name,
+            "corrections": self.variant.corrections,
+            "geometry": self.geometry.summary(),  # type: ignore[union-attr]
+            "actuators": self.actuators.table(),  # type: ignore[union-attr]
+        }
+
+
+def seed_dry_weights(seed_fresh_weight: float, p: LettuceParameters | None = None) -> np.ndarray:
+    """Dry weights [x_sdw, x_nsdw] of seedlings of a fresh weight [g m⁻²] (SPEC §1.2)."""
+    p = p or LettuceParameters()
+    if not seed_fresh_weight > 0:
+        raise ParameterError("seed_fresh_weight", seed_fresh_weight, "a value > 0 g/m²",
+                             "the crop model needs living plants (LAI > 0)")
+    dw = seed_fresh_weight * p.dry_ratio
+    return np.array([dw * p.sdw_share, dw * (1 - p.sdw_share)])
+
+
+def fresh_weight(x_sdw: float | np.ndarray, x_nsdw: float | np.ndarray,
+                 dry_ratio: float = 0.1) -> float | np.ndarray:
+    """Fresh weight per m² from dry weights. [g m⁻²]"""
+    return (x_sdw + x_nsdw) / dry_ratio
+
+
+def celsius(t_k: float | np.ndarray) -> float | np.ndarray:
+    return t_k - T_K

@@ -1,0 +1,268 @@
+"""Model parameters: physical constants, surface properties, crop constants, and model variants.
+
+Every field carries its value, unit and reference in ``dataclasses.field(metadata=...)``; use
+:func:`describe` to list them. Values are those of the GES climate model (Ward 2019,
+doi:10.5281/zenodo.2594716, after Pieters & Deltour 2000 and Vanthoor 2011) and of the lettuce
+model of Van Henten (1994), as used by Wadinger et al. (ECC 2025, arXiv:2410.23793); see
+``SPEC.md`` §1.8, §2.10 and §3.3.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Literal
+
+from ghmpc.errors import ParameterError
+
+_GES = "Ward (2019) GES, doi:10.5281/zenodo.2594716"
+_VH = "Van Henten (1994), as coded by Wadinger et al. (2025)"
+
+
+def _p(value: float, unit: str, ref: str, meaning: str = "", low: float | None = None,
+       high: float | None = None) -> Any:
+    return field(default=value, metadata={"unit": unit, "ref": ref, "meaning": meaning,
+                                          "low": low, "high": high})
+
+
+def _check_fields(obj: Any) -> None:
+    for f in fields(obj):
+        lo, hi = f.metadata.get("low"), f.metadata.get("high")
+        v = getattr(obj, f.name)
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            continue
+        if v != v or (lo is not None and v < lo) or (hi is not None and v > hi):
+            lo_s = "-inf" if lo is None else f"{lo:g}"
+            hi_s = "inf" if hi is None else f"{hi:g}"
+            raise ParameterError(
+                f"{type(obj).__name__}.{f.name}", v,
+                f"a value in [{lo_s}, {hi_s}] {f.metadata.get('unit', '')}".rstrip(),
+            )
+
+
+@dataclass(frozen=True)
+class PhysicalConstants:
+    """Physical constants of the climate model (SPEC §1.8)."""
+
+    sigma: float = _p(5.67e-8, "W m-2 K-4", "Stefan-Boltzmann", "Stefan-Boltzmann constant")
+    g: float = _p(9.81, "m s-2", _GES, "gravity")
+    p_atm: float = _p(1.013e5, "Pa", _GES, "atmospheric pressure", 5e4, 1.1e5)
+    avogadro: float = _p(6.02214e23, "mol-1", "CODATA", "Avogadro constant")
+    m_air: float = _p(0.029, "kg mol-1", _GES, "molar mass of dry air")
+    m_water: float = _p(0.018, "kg mol-1", _GES, "molar mass of water")
+    m_co2: float = _p(0.044, "kg mol-1", _GES, "molar mass of CO2")
+    m_carb: float = _p(0.03, "kg mol-1", _GES, "molar mass of CH2O")
+    r_gas: float = _p(8.314, "J mol-1 K-1", _GES, "gas constant")
+    lam: float = _p(0.025, "W m-1 K-1", _GES, "thermal conductivity of air")
+    c_air: float = _p(1003.2, "J kg-1 K-1", _GES, "heat capacity of humid air")
+    h_fg: float = _p(2.437e6, "J kg-1", _GES, "latent heat of condensation")
+    lewis: float = _p(0.819, "-", _GES, "Lewis number")
+    nu: float = _p(15.1e-6, "m2 s-1", _GES, "kinematic viscosity of air")
+    rho_air0: float = _p(1.2, "kg m-3", _GES, "air density used only to size the heater")
+    rho_water: float = _p(1000.0, "kg m-3", _GES, "density of water")
+    a_obs: float = _p(0.05, "-", _GES, "share of transmitted sun hitting obstructions", 0, 1)
+    ias: float = _p(0.5, "m s-1", _GES, "base internal air speed", 0, 10)
+    t_deep_soil: float = _p(283.15, "K", _GES, "deep-soil boundary temperature", 250, 320)
+    planck: float = _p(6.626e-34, "J s", "CODATA", "Planck constant")
+    c_light: float = _p(3.0e8, "m s-1", "CODATA", "speed of light")
+    par_wavelength: float = _p(550e-9, "m", _GES, "wavelength used for PAR photon energy")
+    e_photon: float = _p(3.6368e-19, "J photon-1", _GES, "energy per PAR photon")
+    n_z: float = _p(1.0, "-", _GES, "divisor of the CO2 injection")
+
+    def __post_init__(self) -> None:
+        _check_fields(self)
+
+
+@dataclass(frozen=True)
+class SurfaceProperties:
+    """Radiative and thermal properties of cover, floor, canopy, mat and tray (SPEC §2.10)."""
+
+    eps_cover_out: float = _p(0.85, "-", _GES, "cover far-IR emissivity, outer", 0, 1)
+    eps_cover_in: float = _p(0.85, "-", _GES, "cover far-IR emissivity, inner", 0, 1)
+    rho_cover_in: float = _p(0.15, "-", _GES, "cover far-IR reflectivity, inner", 0, 1)
+    alpha_cover: float = _p(0.04, "-", _GES, "cover solar absorptivity", 0, 1)
+    tau_nir: float = _p(0.85, "-", _GES, "cover NIR transmissivity", 0, 1)
+    tau_vis: float = _p(0.85, "-", _GES, "cover VIS transmissivity", 0, 1)
+    d_cover: float = _p(1.5, "m", _GES, "cover characteristic length", 1e-3, 100)
+    cap_cover: float = _p(8736.0, "J m-2 K-1", _GES, "cover areal heat capacity", 1, 1e6)
+    rho_floor: float = _p(0.85, "-", _GES, "floor far-IR reflectance", 0, 1)
+    eps_floor: float = _p(0.95, "-", _GES, "floor far-IR emissivity", 0, 1)
+    alpha_floor: float = _p(0.5, "-", _GES, "floor solar absorptance", 0, 1)
+    d_floor: float = _p(0.5, "m", _GES, "floor characteristic length", 1e-3, 100)
+    c_veg: float = _p(4180.0, "J kg-1 K-1", _GES, "canopy specific heat", 1, 1e5)
+    rho_veg: float = _p(0.22, "-", _GES, "canopy far-IR reflectance", 0, 1)
+    eps_veg: float = _p(0.95, "-", _GES, "canopy far-IR emissivity", 0, 1)
+    d_veg: float = _p(0.1, "m", _GES, "leaf characteristic length", 1e-3, 10)
+    cultivated_fraction: float = _p(0.75, "-", _GES, "share of the floor under crop", 0.01, 1)
+    veg_surface_density: float = _p(1.326, "kg m-2", _GES, "canopy surface density", 0.01, 100)
+    d_mat: float = _p(0.1, "m", _GES, "mat characteristic length", 1e-3, 10)
+    d_tray: float = _p(1.0, "m", _GES, "tray characteristic length", 1e-3, 10)
+    k_tray: float = _p(0.2, "W m-1 K-1", _GES, "tray (plastic) conductivity", 1e-4, 100)
+    cap_mat: float = _p(45050.0, "J m-2 K-1", _GES, "mat areal heat capacity (25 % wet)", 1, 1e7)
+    cap_tray: float = _p(10020.0, "J m-2 K-1", _GES, "tray areal heat capacity", 1, 1e7)
+    l_mat: float = _p(0.03, "m", _GES, "mat thickness", 1e-4, 1)
+    rho_mat: float = _p(0.05, "-", _GES, "mat far-IR reflectance", 0, 1)
+    eps_mat: float = _p(0.95, "-", _GES, "mat far-IR emissivity", 0, 1)
+    rho_tray: float = _p(0.05, "-", _GES, "tray far-IR reflectance", 0, 1)
+    eps_tray: float = _p(0.95, "-", _GES, "tray far-IR emissivity", 0, 1)
+    mat_wet_fraction: float = _p(0.25, "-", _GES, "share of the mat surface that is wet", 0, 1)
+    alpha_mat_vis: float = _p(0.5, "-", "ghmpc assumption (B8), as floor", "mat VIS absorptance", 0, 1)
+    # floor (concrete) layer and first soil layer
+    k_floor: float = _p(1.7, "W m-1 K-1", _GES, "concrete conductivity", 1e-3, 100)
+    c_floor: float = _p(880.0, "J kg-1 K-1", _GES, "concrete specific heat", 1, 1e5)
+    l_floor: float = _p(0.02, "m", _GES, "concrete layer thickness", 1e-4, 10)
+    density_floor: float = _p(2300.0, "kg m-3", _GES, "concrete density", 1, 1e5)
+    k_soil: float = _p(0.85, "W m-1 K-1", _GES, "soil conductivity", 1e-3, 100)
+    c_soil: float = _p(1081.0, "J kg-1 K-1", _GES, "soil specific heat", 1, 1e5)
+    l_soil: float = _p(0.05, "m", _GES, "soil layer thickness", 1e-4, 10)
+    density_soil: float = _p(1500.0, "kg m-3", _GES, "soil density", 1, 1e5)
+    # ventilation (Awbi, Ventilation of Buildings, ch. 3)
+    wind_terrain_c: float = _p(0.35, "-", "Awbi Table 3.2", "wind profile factor", 0, 10)
+    wind_terrain_a: float = _p(0.25, "-", "Awbi Table 3.2", "wind profile exponent", 0, 1)
+    c_pressure: float = _p(0.62, "-", "Awbi ch. 3", "wind pressure coefficient", 0, 2)
+    c_discharge: float = _p(0.61, "-", "Awbi ch. 3", "orifice discharge coefficient", 0, 1)
+    crack_area: float = _p(0.001, "m2", _GES, "area of one 1 m crack", 0, 1)
+    crack_length: float = _p(350.0, "m", _GES, "total crack length", 0, 1e5)
+
+    def __post_init__(self) -> None:
+        _check_fields(self)
+
+
+@dataclass(frozen=True)
+class LettuceParameters:
+    """Van Henten (1994) lettuce constants as used by the reference (SPEC §3.3)."""
+
+    c_alpha: float = _p(30 / 44, "g g-1", _VH, "CH2O/CO2 molar-mass ratio")
+    c_beta: float = _p(0.8, "g g-1", "Penning de Vries et al. (1974)", "yield factor", 0.01, 1)
+    c_gr_max: float = _p(5e-6, "s-1", "Van Holsteijn (1981)", "saturated growth rate at 20 °C", 0)
+    c_gamma: float = _p(1.1981, "-", "Thornley & Hurd (1974)", "growth-rate coefficient", 0)
+    c_q10_gr: float = _p(1.6, "-", "Sweeney et al. (1981)", "growth Q10", 0)
+    c_resp_shoot: float = _p(3.47e-7, "s-1", "Van Keulen et al. (1982)", "shoot respiration", 0)
+    c_resp_root: float = _p(1.16e-7, "s-1", "Van Keulen et al. (1982)", "root respiration", 0)
+    c_q10_resp: float = _p(2.0, "-", "Van Keulen et al. (1982)", "respiration Q10", 0)
+    c_tau: float = _p(0.15, "-", "Lorenz & Wiebe (1980)", "root dry-mass ratio", 0, 1)
+    c_k: float = _p(0.9, "-", "Goudriaan & Monteith (1990)", "extinction coefficient", 0)
+    c_lar: float = _p(0.075, "m2 g-1", "Lorenz & Wiebe (1980)", "structural leaf-area ratio", 0)
+    c_omega: float = _p(1.83e-3, "g m-3 ppm-1", _VH, "CO2 density at 15 °C, 101.3 kPa", 0)
+    c_cap_gamma: float = _p(40.0, "ppm", "Goudriaan et al. (1985)", "CO2 compensation point at 20 °C", 0)
+    c_q10_cap_gamma: float = _p(2.0, "-", "Goudriaan et al. (1985)", "compensation-point Q10", 0)
+    c_epsilon: float = _p(17e-6, "g J-1", "Goudriaan et al. (1985)", "light-use efficiency", 0)
+    g_bnd: float = _p(0.00071987, "m s-1", "Stanghellini et al.", "boundary-layer conductance", 0)
+    g_stm: float = _p(0.005, "m s-1", "Stanghellini et al. (1987)", "stomatal conductance", 0)
+    c_car1: float = _p(-1.32e-5, "m s-1 °C-2", _VH, "carboxylation parameter 1")
+    c_car2: float = _p(5.94e-4, "m s-1 °C-1", _VH, "carboxylation parameter 2")
+    c_car3: float = _p(-2.64e-3, "m s-1", _VH, "carboxylation parameter 3")
+    dry_ratio: float = _p(0.1, "-", _VH, "dry to fresh weight ratio", 1e-3, 1)
+    sdw_share: float = _p(0.3, "-", _VH, "structural share of initial dry weight", 0, 1)
+    lai_max: float = _p(5.0, "m2 m-2", _GES, "maximum leaf area index", 0)
+    g_car_min: float = _p(1e-6, "m s-1", "ghmpc correction C2", "floor of carboxylation conductance", 0)
+
+    def __post_init__(self) -> None:
+        _check_fields(self)
+
+
+SkyModel = Literal["apparent", "swinbank", "berdahl_martin"]
+
+
+@dataclass(frozen=True)
+class Variant:
+    """Which of the reference's behaviours to keep (``False``) or correct (``True``).
+
+    Each switch is one item of SPEC §7; :data:`FAITHFUL` has them all off and reproduces the
+    reference platform, :data:`CORRECTED` (the default everywhere a user runs) has them all on.
+    Use ``dataclasses.replace(FAITHFUL, reciprocal_radiation=True, name="...")`` for an ablation.
+    """
+
+    name: str = "corrected"
+    #: A2: weather wind is in m/s (faithful: the reference feeds km/h into an m/s slot).
+    wind_in_ms: bool = True
+    #: A3: sky temperature model; faithful uses the apparent ("feels-like") temperature.
+    sky_model: SkyModel = "berdahl_martin"
+    #: A4: use measured/forecast GHI/DNI/DHI; faithful uses Ineichen clear sky always.
+    measured_irradiance: bool = True
+    #: A6: true volume and roof areas (faithful: the reference's formulas, gable only).
+    true_geometry: bool = True
+    #: A8: actuator cost step equals the sampling time (faithful: fixed 300 s).
+    actuator_dt_is_ts: bool = True
+    #: B1: each radiative pair computed once and applied with opposite signs.
+    reciprocal_radiation: bool = True
+    #: B2: photosynthesis removes CO2 from the greenhouse air.
+    photosynthetic_uptake: bool = True
+    #: B3: CO2 compensation point 40 ppm at 20 °C (faithful: 1.1981 ppm).
+    compensation_point_40ppm: bool = True
+    #: B8: absorbed VIS heats canopy, mat and floor.
+    vis_in_energy_balance: bool = True
+    #: B9: the humidifier's evaporation cools the air.
+    humidifier_latent_cooling: bool = True
+    #: C1-C3: smooth, NaN-free derivatives (|dT|, sqrt(0), g_car roots, LAI = 0).
+    smooth_numerics: bool = True
+    #: C5: economic objective on biomass increments with a terminal reward.
+    increment_objective: bool = True
+    #: C8: tight plant integration (faithful: the reference's loose CVODES tolerances).
+    tight_integration: bool = True
+
+    @property
+    def corrections(self) -> dict[str, bool | str]:
+        """The switches as a dict (name -> value), without ``name``."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "name"}
+
+
+FAITHFUL = Variant(
+    name="faithful",
+    wind_in_ms=False,
+    sky_model="apparent",
+    measured_irradiance=False,
+    true_geometry=False,
+    actuator_dt_is_ts=False,
+    reciprocal_radiation=False,
+    photosynthetic_uptake=False,
+    compensation_point_40ppm=False,
+    vis_in_energy_balance=False,
+    humidifier_latent_cooling=False,
+    smooth_numerics=False,
+    increment_objective=False,
+    tight_integration=False,
+)
+CORRECTED = Variant()
+
+#: The SPEC §7 item each switch corrects, for reports and the ablation table.
+CORRECTION_ITEMS: dict[str, str] = {
+    "wind_in_ms": "A2 wind in m/s",
+    "sky_model": "A3 sky-temperature model",
+    "measured_irradiance": "A4 measured irradiance",
+    "true_geometry": "A6 true geometry",
+    "actuator_dt_is_ts": "A8 actuator step = Ts",
+    "reciprocal_radiation": "B1 reciprocal radiation",
+    "photosynthetic_uptake": "B2 photosynthetic CO2 uptake",
+    "compensation_point_40ppm": "B3 compensation point 40 ppm",
+    "vis_in_energy_balance": "B8 VIS in energy balance",
+    "humidifier_latent_cooling": "B9 humidifier latent cooling",
+    "smooth_numerics": "C1-C3 smooth numerics",
+    "increment_objective": "C5 increment objective",
+    "tight_integration": "C8 tight integration",
+}
+
+
+def variant_by_name(name: str) -> Variant:
+    """Return :data:`FAITHFUL` or :data:`CORRECTED` by name."""
+    table = {"faithful": FAITHFUL, "corrected": CORRECTED}
+    try:
+        return table[name]
+    except KeyError:
+        raise ParameterError("variant", name, "'faithful' or 'corrected'") from None
+
+
+def single_correction(switch: str) -> Variant:
+    """The faithful variant with one correction switched on (for the ablation table)."""
+    if switch not in CORRECTION_ITEMS:
+        raise ParameterError("switch", switch, f"one of {sorted(CORRECTION_ITEMS)}")
+    value: bool | str = getattr(CORRECTED, switch)
+    return replace(FAITHFUL, name=f"faithful+{switch}", **{switch: value})
+
+
+def describe(obj: Any) -> list[dict[str, Any]]:
+    """List the fields of a parameter dataclass with value, unit, meaning and reference."""
+    return [
+        {"name": f.name, "value": getattr(obj, f.name), "unit": f.metadata.get("unit", ""),
+         "meaning": f.metadata.get("meaning", ""), "ref": f.metadata.get("ref", "")}
+        for f in fields(obj)
+    ]
