@@ -1,0 +1,132 @@
+"""Scenario inputs: which weather, where, on which grid, and where each number came from."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ghmpc.data.location import BRATISLAVA, Location
+from ghmpc.data.offline import TMY_LOCATION, default_weather, synthetic_weather
+from ghmpc.data.solar import disturbances
+from ghmpc.data.weather import read_weather_csv, resample_weather
+from ghmpc.errors import ParameterError, check_range
+from ghmpc.model.climate import DISTURBANCES
+from ghmpc.model.model import GreenhouseModel
+
+log = logging.getLogger(__name__)
+
+DEFAULT_START = pd.Timestamp("2024-10-11T00:00:00Z")
+
+
+@dataclass
+class WeatherInput:
+    """Disturbances on the model grid, with their provenance."""
+
+    location: Location
+    weather: pd.DataFrame  # weather schema, on the grid
+    disturbances: pd.DataFrame  # canonical model disturbances, on the grid
+    sources: dict[str, object] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def times(self) -> pd.DatetimeIndex:
+        return self.disturbances.index  # type: ignore[return-value]
+
+    def matrix(self) -> np.ndarray:
+        """(n, 7) disturbance matrix in model order."""
+        return self.disturbances[list(DISTURBANCES)].to_numpy(float)
+
+
+def parse_start(start: str | pd.Timestamp | None) -> pd.Timestamp:
+    """A start time as a UTC stamp; naive values are read as UTC; far past/future rejected."""
+    if start is None:
+        return DEFAULT_START
+    try:
+        t = pd.Timestamp(start)
+    except (ValueError, TypeError):
+        raise ParameterError("start", start, "an ISO date such as 2024-10-11 or 2024-10-11T06:00Z") from None
+    t = t.tz_localize("UTC") if t.tz is None else t.tz_convert("UTC")
+    if not pd.Timestamp("1940-01-01", tz="UTC") <= t <= pd.Timestamp("2100-01-01", tz="UTC"):
+        raise ParameterError("start", str(start), "a date between 1940-01-01 and 2100-01-01")
+    return t
+
+
+def prepare_weather(
+    model: GreenhouseModel,
+    start: pd.Timestamp,
+    n_steps: int,
+    dt: float,
+    *,
+    weather_file: str | Path | None = None,
+    location: Location | None = None,
+    place: str | None = None,
+    synthetic: bool = False,
+    offline: bool = False,
+) -> WeatherInput:
+    """Weather and disturbances for ``n_steps + 1`` grid points from ``start``.
+
+    Choice of source, in order: ``weather_file`` (at ``location``, Bratislava if not given);
+    ``synthetic`` (clear sky, labelled); ``place`` (geocoded, online with cache and offline
+    fallback through :mod:`ghmpc.data.sources`); otherwise the offline default (a real typical
+    year, at its own site).
+    """
+    check_range("dt", dt, 0, 3600, low_open=True, unit="s")
+    if n_steps < 1:
+        raise ParameterError("steps", n_steps, "at least 1 step")
+    end = start + pd.Timedelta(seconds=dt * n_steps)
+    notes: list[str] = []
+    sources: dict[str, object] = {}
+    if weather_file is not None:
+        raw = read_weather_csv(weather_file)
+        loc = location or BRATISLAVA
+        if location is None:
+            notes.append(f"no --latitude/--longitude given: the weather file is taken to be at {loc.name}")
+        sources["weather"] = {"source": raw.attrs.get("source", str(weather_file)), "kind": "file"}
+    elif synthetic:
+        loc = location or BRATISLAVA
+        raw = synthetic_weather(start, end, loc)
+        sources["weather"] = {"source": raw.attrs["source"], "kind": "synthetic"}
+        notes.append("synthetic clear-sky weather: not measured data")
+    elif place is not None:
+        from ghmpc.data import sources as data_sources  # optional 'data' extra
+
+        loc, geo_meta = data_sources.geocode(place, offline=offline)
+        raw, meta = data_sources.get_weather(start, end, loc, offline=offline)
+        sources["geocoding"] = _meta_dict(geo_meta)
+        sources["weather"] = _meta_dict(meta)
+        site_lat = raw.attrs.get("latitude")
+        if site_lat is not None and abs(float(site_lat) - loc.latitude) > 0.5:
+            loc = Location(float(raw.attrs["latitude"]), float(raw.attrs["longitude"]),
+                           float(raw.attrs.get("altitude", 0.0)), str(raw.attrs.get("site", "")))
+            notes.append(f"weather fell back to data of another site ({loc.name}); solar geometry uses that site")
+    else:
+        if location is not None and (
+            abs(location.latitude - TMY_LOCATION.latitude) > 0.5
+            or abs(location.longitude - TMY_LOCATION.longitude) > 0.5
+        ):
+            notes.append(
+                f"offline default weather is the typical year of {TMY_LOCATION.name}; the given "
+                f"coordinates ({location.latitude:g}, {location.longitude:g}) are not used for the "
+                "weather or the sun. Pass --weather FILE (or --place, online) for your site."
+            )
+        loc = TMY_LOCATION
+        raw = default_weather(start, end)
+        sources["weather"] = {"source": raw.attrs["source"], "kind": "offline default",
+                              "licence": raw.attrs.get("licence")}
+    grid = resample_weather(raw, start, end, dt)
+    dist = disturbances(grid, loc, model.geometry, model.variant)  # type: ignore[arg-type]
+    sources["disturbances"] = {k: dist.attrs.get(k) for k in
+                               ("irradiance", "sky_model", "cloud_cover_used", "wind_unit_fed")}
+    for n in notes:
+        log.warning(n)
+    return WeatherInput(loc, grid, dist, sources, notes)
+
+
+def _meta_dict(meta: object) -> dict[str, object]:
+    if hasattr(meta, "to_dict"):
+        return meta.to_dict()  # type: ignore[no-any-return]
+    return dict(meta) if isinstance(meta, dict) else {"source": str(meta)}

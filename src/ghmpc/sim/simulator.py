@@ -1,0 +1,259 @@
+"""Plant simulator: CVODES on the model's CasADi Function, zero-order hold over each step.
+
+The same :class:`~ghmpc.model.GreenhouseModel` Function the MPC discretises is integrated here.
+Inputs and disturbances are held constant over each sampling interval. States are scaled
+internally (temperatures by 300 K, vapour by 0.01, CO2 by 0.001 kg m⁻³, biomass by 10 g m⁻²) so one
+relative and one absolute tolerance suit them all.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+import pandas as pd
+
+from ghmpc.errors import ParameterError, SolverError, check_range
+from ghmpc.model.climate import DISTURBANCES, STATES, T_K, saturation_vapour_density
+from ghmpc.model.model import N_D, N_U, N_X, GreenhouseModel
+
+log = logging.getLogger(__name__)
+
+STATE_SCALE = np.array([300.0] * 7 + [0.01, 0.001, 10.0, 10.0])
+
+#: The reference's loose CVODES settings (SPEC §6), used when ``tight_integration`` is off.
+REFERENCE_CVODES = {
+    "abstol": 1e-2,
+    "reltol": 1e-2,
+    "max_num_steps": 100,
+    "linear_multistep_method": "bdf",
+    "nonlinear_solver_iteration": "newton",
+    "newton_scheme": "direct",
+    "max_step_size": 100.0,
+    "min_step_size": 1.0,
+    "step0": 1e-4,
+    "scale_abstol": True,
+}
+TIGHT_CVODES = {
+    "abstol": 1e-9,
+    "reltol": 1e-9,
+    "max_num_steps": 20000,
+    "linear_multistep_method": "bdf",
+    "newton_scheme": "direct",
+}
+
+#: Columns of the trajectory table (the ``ghmpc simulate`` contract).
+TRAJECTORY_COLUMNS: tuple[str, ...] = (
+    "time", "t_cover", "t_air", "t_veg", "t_medium", "t_tray", "t_floor", "t_soil",
+    "vapour_density", "co2_density", "co2_ppm", "rh", "x_sdw", "x_nsdw",
+    "u_fan", "u_heater", "u_humidifier", "u_co2",
+)
+#: Fluxes reported next to the states [W] (and CO2 flows [kg m-3 s-1]).
+REPORTED_FLUXES: tuple[str, ...] = (
+    "q_heater", "q_vent_air_out", "q_conv_air_cover", "q_rad_cover_sky", "q_transp_veg_air",
+    "q_sun_veg_vis", "q_sun_int", "mc_generator", "mc_phot", "mc_resp", "r_air", "u_par",
+)
+
+
+@dataclass
+class PlantSimulator:
+    """Integrates the model over sampling intervals of ``dt`` seconds.
+
+    Parameters
+    ----------
+    model
+        The greenhouse model.
+    dt
+        Sampling interval. [s], in (0, 3600]
+    tight
+        Tight tolerances (``None``: from ``model.variant.tight_integration``).
+    rtol, atol
+        Tolerances of the tight integration (on scaled states).
+    """
+
+    model: GreenhouseModel
+    dt: float
+    tight: bool | None = None
+    rtol: float = 1e-9
+    atol: float = 1e-9
+    _stats: dict[str, float] = field(default_factory=dict, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.dt = check_range("dt", self.dt, 0, 3600, low_open=True, unit="s")
+        if self.tight is None:
+            self.tight = self.model.variant.tight_integration
+
+    @cached_property
+    def integrator(self) -> ca.Function:
+        """``F(x0[11], u[4], d[7]) -> x1[11]`` over one interval."""
+        z = ca.SX.sym("z", N_X)
+        p = ca.SX.sym("p", N_U + N_D)
+        scale = ca.DM(STATE_SCALE)
+        xdot = self.model.ode(z * scale, p[:N_U], p[N_U:])
+        dae = {"x": z, "p": p, "ode": xdot / scale}
+        if self.tight:
+            opts = dict(TIGHT_CVODES, reltol=self.rtol, abstol=self.atol)
+        else:
+            opts = dict(REFERENCE_CVODES)
+        raw = ca.integrator("plant", "cvodes", dae, 0.0, self.dt, opts)
+        x = ca.MX.sym("x", N_X)
+        u = ca.MX.sym("u", N_U)
+        d = ca.MX.sym("d", N_D)
+        res = raw(x0=x / scale, p=ca.vertcat(u, d))
+        return ca.Function("plant_step", [x, u, d], [res["xf"] * scale], ["x", "u", "d"], ["x_next"])
+
+    def step(self, x: np.ndarray, u: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """State after one interval with inputs ``u`` [%] and disturbances ``d`` held."""
+        try:
+            out = np.array(self.integrator(x, u, d)).ravel()
+        except RuntimeError as exc:
+            raise SolverError(f"plant integration failed over one {self.dt:g} s step: {exc}") from exc
+        if not np.all(np.isfinite(out)):
+            raise SolverError(
+                f"plant integration returned non-finite states {out.tolist()} from x = "
+                f"{np.asarray(x).tolist()}, u = {np.asarray(u).tolist()}"
+            )
+        return out
+
+    def run(self, x0: np.ndarray, inputs: np.ndarray, dist: np.ndarray) -> np.ndarray:
+        """Integrate ``n`` intervals in one CasADi call.
+
+        Parameters
+        ----------
+        x0
+            Initial state (11).
+        inputs
+            (n, 4) inputs [%], one row per interval.
+        dist
+            (n, 7) disturbances, one row per interval (zero-order hold).
+
+        Returns
+        -------
+        (n + 1, 11) states at the interval boundaries.
+        """
+        inputs = np.atleast_2d(np.asarray(inputs, float))
+        dist = np.atleast_2d(np.asarray(dist, float))
+        n = inputs.shape[0]
+        if inputs.shape != (n, N_U) or dist.shape != (n, N_D):
+            raise ParameterError("inputs/disturbances shape", (inputs.shape, dist.shape),
+                                 f"(n, {N_U}) and (n, {N_D}) with the same n")
+        if n == 0:
+            return np.asarray(x0, float).reshape(1, N_X)
+        t0 = time.perf_counter()
+        acc = self.integrator.mapaccum("plant_run", n)
+        try:
+            xs = np.array(acc(x0, inputs.T, dist.T)).T
+        except RuntimeError as exc:
+            raise SolverError(f"plant integration failed: {exc}") from exc
+        self._stats["last_run_s"] = time.perf_counter() - t0
+        out = np.vstack([np.asarray(x0, float).reshape(1, N_X), xs])
+        if not np.all(np.isfinite(out)):
+            bad = int(np.argmax(~np.isfinite(out).all(axis=1)))
+            raise SolverError(f"plant integration produced non-finite states at step {bad}")
+        return out
+
+
+def rk4_step_function(model: GreenhouseModel, dt: float, *, freeze_crop: bool) -> ca.Function:
+    """One fixed RK4 step of ``dt`` (the reference's spin-up integrator, SPEC §5.9)."""
+    x = ca.SX.sym("x", N_X)
+    u = ca.SX.sym("u", N_U)
+    d = ca.SX.sym("d", N_D)
+    mask = ca.DM([1.0] * 9 + ([0.0, 0.0] if freeze_crop else [1.0, 1.0]))
+
+    def f(xx: ca.SX) -> ca.SX:
+        return model.ode(xx, u, d) * mask
+
+    k1 = f(x)
+    k2 = f(x + dt / 2 * k1)
+    k3 = f(x + dt / 2 * k2)
+    k4 = f(x + dt * k3)
+    return ca.Function("rk4", [x, u, d], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+
+
+def spin_up(
+    model: GreenhouseModel,
+    x0: np.ndarray,
+    u: np.ndarray,
+    d: np.ndarray,
+    dt: float = 300.0,
+    n_steps: int = 300,
+    *,
+    grow_crop: bool = False,
+) -> np.ndarray:
+    """Bring the climate states to a consistent point with constant inputs and weather.
+
+    ``n_steps`` fixed RK4 steps of ``dt`` with ``u`` and ``d`` held. The reference also grows the
+    crop during spin-up (SPEC §7 C9); here the biomass is frozen unless ``grow_crop``.
+    """
+    if n_steps < 0:
+        raise ParameterError("n_steps", n_steps, "a whole number >= 0")
+    step = rk4_step_function(model, dt, freeze_crop=not grow_crop)
+    acc = step.mapaccum("spin", n_steps) if n_steps else None
+    if acc is None:
+        return np.asarray(x0, float)
+    xs = np.array(acc(x0, np.tile(np.asarray(u, float).reshape(-1, 1), n_steps),
+                      np.tile(np.asarray(d, float).reshape(-1, 1), n_steps)))
+    return xs[:, -1]
+
+
+def relative_humidity(t_air_k: np.ndarray, c_w: np.ndarray) -> np.ndarray:
+    """Inside relative humidity from air temperature [K] and vapour density [kg m⁻³]. [%]"""
+    csat = np.array(ca.Function("csat", [s := ca.SX.sym("t")], [saturation_vapour_density(s)])
+                    .map(len(np.atleast_1d(t_air_k)))(np.atleast_1d(t_air_k))).ravel()
+    return 100.0 * np.asarray(c_w) / csat
+
+
+def trajectory_frame(
+    model: GreenhouseModel,
+    times: pd.DatetimeIndex,
+    states: np.ndarray,
+    inputs: np.ndarray,
+    dist: np.ndarray | None = None,
+    *,
+    with_fluxes: bool = True,
+) -> pd.DataFrame:
+    """The trajectory table: states in readable units, inputs, and the main fluxes.
+
+    ``states`` has one more row than ``inputs``; the inputs of row ``k`` are those applied over
+    ``[t_k, t_k+1)``, so the last row's inputs are empty (NaN).
+    """
+    n1 = states.shape[0]
+    if len(times) != n1 or inputs.shape[0] not in (n1 - 1, n1):
+        raise ParameterError("trajectory sizes", (len(times), states.shape, inputs.shape),
+                             "times and states of n+1 rows, inputs of n rows")
+    u = np.full((n1, N_U), np.nan)
+    u[: inputs.shape[0]] = inputs
+    frame = pd.DataFrame({"time": times})
+    for j, name in enumerate(("t_cover", "t_air", "t_veg", "t_medium", "t_tray", "t_floor", "t_soil")):
+        frame[name] = states[:, j] - T_K
+    frame["vapour_density"] = states[:, 7]
+    frame["co2_density"] = states[:, 8]
+    frame["co2_ppm"] = states[:, 8] * model.constants.r_gas * states[:, 1] / (
+        model.constants.m_co2 * model.constants.p_atm) * 1e6
+    frame["rh"] = relative_humidity(states[:, 1], states[:, 7])
+    frame["x_sdw"] = states[:, 9]
+    frame["x_nsdw"] = states[:, 10]
+    for j, name in enumerate(("u_fan", "u_heater", "u_humidifier", "u_co2")):
+        frame[name] = u[:, j]
+    if with_fluxes and dist is not None:
+        d = np.full((n1, N_D), np.nan)
+        d[: dist.shape[0]] = dist[:n1]
+        d[dist.shape[0]:] = dist[-1]
+        uu = np.where(np.isnan(u), 0.0, u)
+        fmap = model.flux_function.map(n1)
+        res = fmap(x=states.T, u=uu.T, d=d.T)
+        for name in REPORTED_FLUXES:
+            frame[name] = np.array(res[name]).ravel()
+        for j, name in enumerate(DISTURBANCES):
+            frame[f"d_{name}"] = d[:, j]
+    return frame
+
+
+__all__ = [
+    "PlantSimulator", "REFERENCE_CVODES", "STATES", "TRAJECTORY_COLUMNS", "rk4_step_function",
+    "relative_humidity", "spin_up", "trajectory_frame",
+]
