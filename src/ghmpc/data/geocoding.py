@@ -45,7 +45,9 @@ def split_name(query: str) -> tuple[str, str | None]:
     name = " ".join(name.split())
     qualifier = " ".join(qualifier.split()) or None
     if len(name) < 2:
-        raise ParameterError("place", query, "a place name of at least 2 characters, e.g. 'Bratislava'")
+        raise ParameterError(
+            "place", query, "a place name of at least 2 characters, e.g. 'Bratislava'"
+        )
     return name, qualifier
 
 
@@ -97,7 +99,9 @@ def parse(payload: Any, name: str) -> list[Location]:
     if not isinstance(payload, dict):
         raise DataSourceError(f"{SOURCE_NAME}: answer is not a JSON object")
     if payload.get("error"):
-        raise DataSourceError(f"{SOURCE_NAME} reported an error: {payload.get('reason', 'no reason given')}")
+        raise DataSourceError(
+            f"{SOURCE_NAME} reported an error: {payload.get('reason', 'no reason given')}"
+        )
     results = payload.get("results") or []
     if qualifier:
         results = [r for r in results if isinstance(r, dict) and _matches(r, qualifier)]
@@ -121,7 +125,9 @@ def parse(payload: Any, name: str) -> list[Location]:
                 )
             )
         except (KeyError, TypeError, ValueError) as exc:
-            raise DataSourceError(f"{SOURCE_NAME}: a result for {place!r} is malformed ({exc})") from exc
+            raise DataSourceError(
+                f"{SOURCE_NAME}: a result for {place!r} is malformed ({exc})"
+            ) from exc
     return out
 
 

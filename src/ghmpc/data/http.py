@@ -74,7 +74,9 @@ TOKEN_ENV_VARS: tuple[str, ...] = ("ELECTRICITYMAPS_TOKEN", "ENTSOE_TOKEN")
 
 _REDACTED = "***"
 _SECRET_QUERY_RE = re.compile(
-    r"(?i)\b(" + "|".join(re.escape(p) for p in SECRET_PARAMETERS) + r")(['\"]?\s*[=:]\s*['\"]?)[^&\s'\",}]+"
+    r"(?i)\b("
+    + "|".join(re.escape(p) for p in SECRET_PARAMETERS)
+    + r")(['\"]?\s*[=:]\s*['\"]?)[^&\s'\",}]+"
 )
 
 
@@ -182,7 +184,9 @@ def make_session(
     path = Path(cache_path).expanduser() if cache_path is not None else default_cache_path()
     kwargs: dict[str, Any] = {
         "expire_after": expire_after,
-        "urls_expire_after": dict(URLS_EXPIRE_AFTER if urls_expire_after is None else urls_expire_after),
+        "urls_expire_after": dict(
+            URLS_EXPIRE_AFTER if urls_expire_after is None else urls_expire_after
+        ),
         "stale_if_error": True,
         "allowable_codes": (200,),
         "allowable_methods": ("GET",),
@@ -191,7 +195,9 @@ def make_session(
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        log.warning("cannot create cache directory %s (%s); using an in-memory cache", path.parent, exc)
+        log.warning(
+            "cannot create cache directory %s (%s); using an in-memory cache", path.parent, exc
+        )
         session = _open_cached_session(None, kwargs)
     else:
         try:
@@ -360,7 +366,9 @@ def get_json(
         ) from exc
     from_cache = bool(getattr(resp, "from_cache", False))
     if from_cache and getattr(resp, "is_expired", False):
-        log.warning("%s: request failed; serving the expired cached answer for %s", source_name, shown)
+        log.warning(
+            "%s: request failed; serving the expired cached answer for %s", source_name, shown
+        )
     return payload, from_cache
 
 

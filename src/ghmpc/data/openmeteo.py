@@ -104,7 +104,9 @@ def _utc(ts: Any, field: str) -> pd.Timestamp:
     try:
         t = pd.Timestamp(ts)
     except (TypeError, ValueError) as exc:
-        raise ParameterError(field, ts, "a time stamp, e.g. '2024-10-11' or '2024-10-11T00:00Z'") from exc
+        raise ParameterError(
+            field, ts, "a time stamp, e.g. '2024-10-11' or '2024-10-11T00:00Z'"
+        ) from exc
     if t is pd.NaT:
         raise ParameterError(field, ts, "a time stamp")
     return t.tz_localize("UTC") if t.tz is None else t.tz_convert("UTC")
@@ -166,7 +168,9 @@ def choose_api(start: Any, end: Any, now: Any) -> Kind:
     return "archive"
 
 
-def build_request(kind: Kind, location: Location, start: Any, end: Any) -> tuple[str, dict[str, Any]]:
+def build_request(
+    kind: Kind, location: Location, start: Any, end: Any
+) -> tuple[str, dict[str, Any]]:
     """URL and query parameters of an Open-Meteo request (pure).
 
     The days asked for run from ``start``'s date to the date of ``end + 2 h`` (UTC), so that
@@ -232,7 +236,9 @@ def _block(payload: dict[str, Any], key: str) -> pd.DataFrame | None:
         else:
             idx = pd.to_datetime(times, utc=True, format="ISO8601")
     except (ValueError, TypeError) as exc:
-        raise DataSourceError(f"Open-Meteo answer: {key!r} time stamps are unreadable ({exc})") from exc
+        raise DataSourceError(
+            f"Open-Meteo answer: {key!r} time stamps are unreadable ({exc})"
+        ) from exc
     cols: dict[str, Any] = {}
     for var in VARIABLES:
         if var in block:
@@ -242,7 +248,9 @@ def _block(payload: dict[str, Any], key: str) -> pd.DataFrame | None:
                     f"Open-Meteo answer: {key}.{var} has {len(values) if isinstance(values, list) else '?'} "
                     f"values for {len(idx)} time stamps"
                 )
-            cols[var] = pd.to_numeric(pd.Series(values, dtype=object), errors="coerce").to_numpy(float)
+            cols[var] = pd.to_numeric(pd.Series(values, dtype=object), errors="coerce").to_numpy(
+                float
+            )
     frame = pd.DataFrame(cols, index=pd.DatetimeIndex(idx, name="time"))
     return frame
 
@@ -294,9 +302,13 @@ def parse(payload: Any) -> pd.DataFrame:
         When the answer is an error, lacks data, is not in UTC or fails the weather schema.
     """
     if not isinstance(payload, dict):
-        raise DataSourceError(f"Open-Meteo answer is not a JSON object but {type(payload).__name__}")
+        raise DataSourceError(
+            f"Open-Meteo answer is not a JSON object but {type(payload).__name__}"
+        )
     if payload.get("error"):
-        raise DataSourceError(f"Open-Meteo reported an error: {payload.get('reason', 'no reason given')}")
+        raise DataSourceError(
+            f"Open-Meteo reported an error: {payload.get('reason', 'no reason given')}"
+        )
     offset = payload.get("utc_offset_seconds", 0)
     if offset not in (0, None):
         raise DataSourceError(
@@ -310,7 +322,7 @@ def parse(payload: Any) -> pd.DataFrame:
     elif hourly is not None and _complete(hourly, required):
         base, step = hourly.copy(), 3600.0
     else:
-        have = sorted(set((hourly.columns if hourly is not None else [])))
+        have = sorted(set(hourly.columns if hourly is not None else []))
         raise DataSourceError(
             f"Open-Meteo answer lacks data: needs {list(required)} in 'hourly' or 'minutely_15', has {have}"
         )
@@ -402,8 +414,10 @@ def get_weather(
     payload, from_cache, url = fetch(chosen, location, s, e, session)
     frame = trim(parse(payload), s, e, source=SOURCE_NAMES[chosen])
     frame.attrs["source"] = SOURCE_NAMES[chosen]
-    notes = (f"data step {frame.attrs.get('interval_s', 3600) / 60:g} min; radiation shifted from "
-             "preceding-interval means to interval centres and interpolated onto the stamps",)
+    notes = (
+        f"data step {frame.attrs.get('interval_s', 3600) / 60:g} min; radiation shifted from "
+        "preceding-interval means to interval centres and interpolated onto the stamps",
+    )
     return frame, Fetched(SOURCE_NAMES[chosen], url, from_cache, LICENCE, notes)
 
 
@@ -457,7 +471,9 @@ def get_forecast_and_actual(
     e = s + pd.Timedelta(days=d)
     n = _utc(utc_now() if now is None else now, "now")
     if s < HISTORICAL_FORECAST_START:
-        raise ParameterError("start", str(s), "2022-01-01 or later (first day of the historical-forecast API)")
+        raise ParameterError(
+            "start", str(s), "2022-01-01 or later (first day of the historical-forecast API)"
+        )
     if e > n:
         raise ParameterError("days", days, f"a period that ends before now ({n:%Y-%m-%d %H:%M}Z)")
     forecast, f_info = get_weather(location, s, e, session=session, kind="historical_forecast")

@@ -1,0 +1,406 @@
+"""One interface to every data source: weather, carbon intensity, prices, places.
+
+Each getter returns ``(result, meta)``: ``meta`` is a :class:`SourceMeta` that says where the
+data came from (live answer, HTTP cache, or offline default), when, under which licence, and,
+when a fallback was used, why. Online failures (:class:`~ghmpc.errors.DataSourceError`) never
+propagate from the frame getters: they fall back to an offline default and say so in ``meta``.
+``offline=True`` goes to the defaults directly, without touching the network.
+
+========================  ====================================================  ===============================
+getter                    online                                                offline default
+========================  ====================================================  ===============================
+:func:`get_weather`       Open-Meteo forecast / historical forecast / ERA5      ``ghmpc.data.offline.default_weather``
+:func:`get_carbon_intensity`  UK Carbon Intensity API (GB); ElectricityMaps      yearly table (Ember / OWID)
+                          (token, last 24 h and forecast only)
+:func:`get_prices`        ENTSO-E day-ahead via entsoe-py (token)               yearly mean x typical day
+:func:`geocode`           Open-Meteo geocoding                                  ``tables/places.csv``
+========================  ====================================================  ===============================
+
+Carbon and price frames are put on whole UTC hours from ``floor(start)`` to ``ceil(end)``;
+hours the online source does not cover at the start or end of the period are filled by
+repeating its nearest 24 hours (:func:`ghmpc.data.prices.fill_by_repeating_days`), stated in
+``meta.notes``.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field
+from functools import partial
+from typing import Any, Literal
+
+import pandas as pd
+
+from ghmpc.data import carbon, geocoding, openmeteo, prices
+from ghmpc.data.http import Fetched, make_session, redact, utc_now
+from ghmpc.data.location import Location
+from ghmpc.data.weather import validate_weather
+from ghmpc.errors import DataSourceError, WeatherDataError
+
+log = logging.getLogger(__name__)
+
+MetaKind = Literal["live", "cache", "offline default"]
+OFFLINE_REQUESTED = "offline mode requested"
+
+
+@dataclass(frozen=True)
+class SourceMeta:
+    """Where a result came from."""
+
+    source: str
+    """Human-readable source, e.g. ``"Open-Meteo historical forecast API"``."""
+    kind: MetaKind
+    """``"live"`` (fresh answer), ``"cache"`` (from the HTTP cache) or ``"offline default"``."""
+    fetched_at: str
+    """When the result was made, UTC ISO 8601."""
+    cache_hit: bool
+    """Whether the answer came out of the HTTP cache."""
+    fallback_used: bool
+    """Whether an offline default replaced the online source."""
+    fallback_reason: str | None
+    """Why the fallback was used (never holds a token)."""
+    url: str | None
+    """Request URL, without any token; ``None`` for offline defaults."""
+    licence: str
+    """Licence or terms of the data."""
+    notes: tuple[str, ...] = field(default=())
+    """Anything else worth knowing (resolution, filled days, zone, ...)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (JSON-ready)."""
+        out = asdict(self)
+        out["notes"] = list(self.notes)
+        return out
+
+
+def _now_iso() -> str:
+    return utc_now().strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def _meta_from(fetched: Fetched, notes: tuple[str, ...] = ()) -> SourceMeta:
+    return SourceMeta(
+        source=fetched.source,
+        kind="cache" if fetched.from_cache else "live",
+        fetched_at=_now_iso(),
+        cache_hit=bool(fetched.from_cache),
+        fallback_used=False,
+        fallback_reason=None,
+        url=redact(fetched.url) if fetched.url else None,
+        licence=fetched.licence,
+        notes=tuple(fetched.notes) + tuple(notes),
+    )
+
+
+def _fallback_meta(
+    source: str, licence: str, reason: str, notes: tuple[str, ...] = ()
+) -> SourceMeta:
+    return SourceMeta(
+        source=source,
+        kind="offline default",
+        fetched_at=_now_iso(),
+        cache_hit=False,
+        fallback_used=True,
+        fallback_reason=redact(reason),
+        url=None,
+        licence=licence,
+        notes=tuple(redact(n) for n in notes),
+    )
+
+
+@contextmanager
+def _session_for(session: Any) -> Iterator[Any]:
+    """The given session, or a new cached one that is closed afterwards."""
+    if session is not None:
+        yield session
+        return
+    own = make_session()
+    try:
+        yield own
+    finally:
+        own.close()
+
+
+def _online(kind: str, call: Callable[[], Any]) -> tuple[Any, str | None]:
+    """Run ``call``; on :class:`DataSourceError` return ``(None, reason)`` and log a warning."""
+    try:
+        return call(), None
+    except DataSourceError as exc:
+        reason = redact(str(exc))
+        log.warning("%s: online source failed, using the offline default: %s", kind, reason)
+        return None, reason
+
+
+# ---------------------------------------------------------------------------- weather
+def get_weather(
+    start: Any,
+    end: Any,
+    location: Location,
+    *,
+    session: Any = None,
+    offline: bool = False,
+    now: Any = None,
+) -> tuple[pd.DataFrame, SourceMeta]:
+    """Weather frame for a place and period.
+
+    Parameters
+    ----------
+    start, end
+        Period. Naive = UTC.
+    location
+        Place.
+    session
+        HTTP session; ``None`` makes a cached one (:func:`ghmpc.data.http.make_session`).
+    offline
+        Skip the network and use the offline default.
+    now
+        Current time for choosing the API (``None``: the clock).
+
+    Returns
+    -------
+    ``(frame, meta)``: a frame satisfying :func:`~ghmpc.data.weather.validate_weather` that
+    covers ``[start, end]`` and its :class:`SourceMeta`.
+
+    Raises
+    ------
+    ParameterError
+        For a bad period (end before start, or beyond the forecast horizon).
+    DataSourceError
+        Only when the offline default itself is not available or fails.
+    """
+    s, e = prices.check_period(start, end)
+    reason: str | None = OFFLINE_REQUESTED
+    if not offline:
+        with _session_for(session) as sess:
+            result, reason = _online(
+                "weather", lambda: openmeteo.get_weather(location, s, e, session=sess, now=now)
+            )
+        if result is not None:
+            frame, fetched = result
+            return frame, _meta_from(fetched)
+    frame = _default_weather(s, e, location)
+    source = str(frame.attrs.get("source") or "ghmpc offline default weather")
+    meta = _fallback_meta(
+        source,
+        str(frame.attrs.get("licence") or "ghmpc (MIT); synthetic or shipped default weather"),
+        reason or OFFLINE_REQUESTED,
+        tuple(str(frame.attrs[k]) for k in ("site", "note") if frame.attrs.get(k)),
+    )
+    return frame, meta
+
+
+def _default_weather(start: pd.Timestamp, end: pd.Timestamp, location: Location) -> pd.DataFrame:
+    try:
+        from ghmpc.data.offline import default_weather
+    except ImportError as exc:
+        raise DataSourceError(
+            "no offline default weather: ghmpc.data.offline.default_weather is not available"
+        ) from exc
+    try:
+        frame = default_weather(start, end, location)
+        return validate_weather(
+            frame, max_gap_s=openmeteo.MAX_GAP_S, name="offline default weather"
+        )
+    except WeatherDataError as exc:
+        raise DataSourceError(f"the offline default weather fails the schema: {exc}") from exc
+
+
+# ---------------------------------------------------------------------------- carbon intensity
+def get_carbon_intensity(
+    start: Any,
+    end: Any,
+    location: Location,
+    *,
+    session: Any = None,
+    offline: bool = False,
+    zone: str | None = None,
+    now: Any = None,
+) -> tuple[pd.DataFrame, SourceMeta]:
+    """Hourly grid carbon intensity [gCO2eq/kWh] for a place and period.
+
+    Online, Great Britain (``location.country == "GB"``) uses the UK Carbon Intensity API; other
+    places use ElectricityMaps when ``$ELECTRICITYMAPS_TOKEN`` is set and the period touches its
+    last-24-hours/forecast window. Otherwise, and on any failure, the yearly average of the
+    country (world average for unknown countries) is used, as ``meta`` states.
+
+    Parameters
+    ----------
+    start, end
+        Period. Naive = UTC.
+    location
+        Place; ``country`` picks the table row, latitude/longitude the ElectricityMaps zone.
+    session
+        HTTP session; ``None`` makes a cached one.
+    offline
+        Skip the network.
+    zone
+        ElectricityMaps zone key instead of the location's coordinates.
+    now
+        Current time (``None``: the clock).
+
+    Returns
+    -------
+    ``(frame, meta)``: column ``carbon_intensity`` on whole UTC hours ``floor(start) ..
+    ceil(end)``.
+    """
+    grid = prices.hourly_grid(start, end)
+    s, e = prices.check_period(start, end)
+    country = (location.country or "").upper()
+    reason: str | None = OFFLINE_REQUESTED
+    if not offline:
+        fetch: Callable[[Any], tuple[pd.DataFrame, Fetched]] | None = None
+        if country == "GB":
+            fetch = partial(_uk, s, e)
+        elif os.environ.get(carbon.TOKEN_ENV, "").strip():
+            fetch = partial(_electricitymaps, s, e, location, zone, now)
+        else:
+            reason = (
+                f"{carbon.TOKEN_ENV} is not set (ElectricityMaps needs a token; the UK Carbon "
+                "Intensity API covers only GB)"
+            )
+            log.info("carbon intensity: %s; using the yearly table", reason)
+        if fetch is not None:
+            online_fetch = fetch
+
+            def call() -> tuple[pd.DataFrame, SourceMeta]:
+                with _session_for(session) as sess:
+                    return _fill(online_fetch(sess), grid)
+
+            result, reason = _online("carbon intensity", call)
+            if result is not None:
+                return result
+    frame, fetched = carbon.default_carbon_intensity(s, e, country)
+    return frame, _fallback_meta(
+        fetched.source, fetched.licence, reason or OFFLINE_REQUESTED, fetched.notes
+    )
+
+
+def _uk(start: pd.Timestamp, end: pd.Timestamp, session: Any) -> tuple[pd.DataFrame, Fetched]:
+    return carbon.get_uk(start, end, session)
+
+
+def _electricitymaps(
+    start: pd.Timestamp,
+    end: pd.Timestamp,
+    location: Location,
+    zone: str | None,
+    now: Any,
+    session: Any,
+) -> tuple[pd.DataFrame, Fetched]:
+    return carbon.get_electricitymaps(start, end, location, session, zone=zone, now=now)
+
+
+def _fill(
+    result: tuple[pd.DataFrame, Fetched], grid: pd.DatetimeIndex
+) -> tuple[pd.DataFrame, SourceMeta]:
+    frame, fetched = result
+    filled, notes = prices.fill_by_repeating_days(frame, grid)
+    filled.attrs = {"source": fetched.source, "notes": tuple(fetched.notes) + notes}
+    return filled, _meta_from(fetched, notes)
+
+
+# ---------------------------------------------------------------------------- prices
+def get_prices(
+    start: Any,
+    end: Any,
+    location: Location,
+    *,
+    session: Any = None,
+    offline: bool = False,
+    zone: str | None = None,
+    now: Any = None,
+) -> tuple[pd.DataFrame, SourceMeta]:
+    """Hourly electricity price [EUR/kWh] for a place and period.
+
+    Online: ENTSO-E day-ahead prices of the country's bidding zone (``tables/bidding_zones.csv``)
+    when ``$ENTSOE_TOKEN`` is set; missing leading/trailing days are filled by repeating the
+    nearest 24 h. Without a token, for zones ENTSO-E does not publish, on any failure and with
+    ``offline=True``: the zone's offline profile (yearly mean x typical day), as ``meta`` states.
+
+    Parameters
+    ----------
+    start, end
+        Period. Naive = UTC.
+    location
+        Place; ``country`` picks the bidding zone.
+    session
+        HTTP session handed to entsoe-py (``None``: a cached one).
+    offline
+        Skip the network.
+    zone
+        entsoe-py bidding-zone name instead of the country's default.
+    now
+        Current time (``None``: the clock).
+
+    Returns
+    -------
+    ``(frame, meta)``: column ``price`` on whole UTC hours ``floor(start) .. ceil(end)``.
+    """
+    grid = prices.hourly_grid(start, end)
+    s, e = prices.check_period(start, end)
+    info = prices.bidding_zone(location.country)
+    chosen = zone or info.zone
+    on_entsoe = bool(zone) or info.on_entsoe
+    zone_note = (f"bidding zone {chosen}" + (f" ({info.note})" if info.note and not zone else ""),)
+    if offline:
+        reason = OFFLINE_REQUESTED
+    elif not os.environ.get(prices.TOKEN_ENV, "").strip():
+        reason = f"{prices.TOKEN_ENV} is not set; ENTSO-E day-ahead prices need a (free) token"
+    elif not on_entsoe:
+        reason = f"ENTSO-E publishes no day-ahead prices for zone {chosen}: {info.note}"
+    else:
+
+        def call() -> tuple[pd.DataFrame, SourceMeta]:
+            with _session_for(session) as sess:
+                return _fill(prices.get_day_ahead_prices(s, e, chosen, session=sess, now=now), grid)
+
+        result, reason_or_none = _online("prices", call)
+        if result is not None:
+            return result
+        reason = reason_or_none or "unknown failure"
+    if reason != OFFLINE_REQUESTED:
+        log.info("prices: %s; using the offline profile", redact(reason))
+    frame = prices.default_prices(s, e, chosen)
+    notes = zone_note + tuple(frame.attrs.get("notes", ()))
+    return frame, _fallback_meta(prices.OFFLINE_SOURCE_NAME, prices.OFFLINE_LICENCE, reason, notes)
+
+
+# ---------------------------------------------------------------------------- places
+def geocode(
+    name: str, *, session: Any = None, offline: bool = False
+) -> tuple[Location, SourceMeta]:
+    """Place name -> :class:`Location` (Open-Meteo geocoding; offline table as fallback).
+
+    When the API cannot be reached (or ``offline=True``) the shipped table
+    ``tables/places.csv`` is searched; ``meta`` states it. When the API answers that there is
+    no such place, that is an error, not a reason to fall back.
+
+    Raises
+    ------
+    ParameterError
+        For an empty or one-letter name.
+    DataSourceError
+        ``no place named 'X' found`` (online), or the place is not in the offline table.
+    """
+    geocoding.split_name(name)
+    reason = OFFLINE_REQUESTED
+    if not offline:
+        try:
+            with _session_for(session) as sess:
+                location, fetched = geocoding.search(name, sess)
+            return location, _meta_from(fetched)
+        except DataSourceError as exc:
+            if str(exc).startswith("no place named"):
+                raise
+            reason = redact(str(exc))
+            log.warning("geocoding: the API failed, using the offline place table: %s", reason)
+    try:
+        location = geocoding.lookup_offline(name)
+    except DataSourceError as exc:
+        if reason != OFFLINE_REQUESTED:
+            raise DataSourceError(f"{exc} (the geocoding API failed: {reason})") from exc
+        raise
+    meta = _fallback_meta(geocoding.OFFLINE_SOURCE_NAME, geocoding.OFFLINE_LICENCE, reason)
+    return location, meta
