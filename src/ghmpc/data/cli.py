@@ -1,0 +1,120 @@
+"""``ghmpc data ...``: fetch the inputs of a simulation (weather, carbon intensity, prices).
+
+Registered in the main CLI as ``main_app.add_typer(data_cli.app, name="data")``.
+
+    ghmpc data fetch --place "Bratislava" --start 2024-10-11 --days 15 --out DIR [--offline]
+
+writes ``DIR/weather.csv``, ``DIR/carbon.csv``, ``DIR/prices.csv`` and ``DIR/meta.json`` (the
+resolved location, the request, and one :class:`~ghmpc.data.sources.SourceMeta` per source).
+Dates are UTC days.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+from typing import Annotated
+
+import pandas as pd
+import typer
+
+from ghmpc.errors import GhmpcError
+
+log = logging.getLogger(__name__)
+
+app = typer.Typer(
+    help="Fetch weather, grid carbon intensity and electricity prices for a place and period.",
+    no_args_is_help=True,
+    add_completion=False,
+)
+
+
+@app.callback()
+def _data() -> None:
+    """Data sources: Open-Meteo weather, carbon intensity, ENTSO-E prices (offline defaults)."""
+
+
+def _write_series(frame: pd.DataFrame, path: Path) -> None:
+    out = frame.copy()
+    out.index = out.index.tz_convert("UTC")
+    out.index.name = "time"
+    out.to_csv(path, date_format="%Y-%m-%dT%H:%M:%SZ")
+
+
+@app.command("fetch")
+def fetch(
+    place: Annotated[
+        str, typer.Option("--place", help="Place name, e.g. 'Bratislava' or 'Greensboro, US'.")
+    ],
+    start: Annotated[str, typer.Option("--start", help="First day (UTC), YYYY-MM-DD.")],
+    out: Annotated[Path, typer.Option("--out", help="Output directory (created if needed).")],
+    days: Annotated[
+        float, typer.Option("--days", min=0.01, max=3660, help="Length of the period [d].")
+    ] = 15.0,
+    offline: Annotated[
+        bool, typer.Option("--offline", help="Use only offline defaults and tables.")
+    ] = False,
+) -> None:
+    """Fetch weather, carbon intensity and prices for PLACE from START for DAYS days into OUT."""
+    from ghmpc.data import sources
+    from ghmpc.data.weather import write_weather_csv
+
+    try:
+        t0 = pd.Timestamp(start)
+    except (TypeError, ValueError):
+        raise typer.BadParameter(
+            f"{start!r} is not a date; give YYYY-MM-DD", param_hint="--start"
+        ) from None
+    t0 = t0.tz_localize("UTC") if t0.tz is None else t0.tz_convert("UTC")
+    t1 = t0 + pd.Timedelta(days=days)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        location, geo_meta = sources.geocode(place, offline=offline)
+        typer.echo(
+            f"place: {location.name} ({location.latitude:.4f}, {location.longitude:.4f}, "
+            f"{location.altitude:.0f} m, {location.country or '?'}) from {geo_meta.source}"
+        )
+        weather, w_meta = sources.get_weather(t0, t1, location, offline=offline)
+        carbon, c_meta = sources.get_carbon_intensity(t0, t1, location, offline=offline)
+        prices, p_meta = sources.get_prices(t0, t1, location, offline=offline)
+    except (GhmpcError, OSError) as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(code=1) from None
+    write_weather_csv(weather, out / "weather.csv")
+    _write_series(carbon, out / "carbon.csv")
+    _write_series(prices, out / "prices.csv")
+    meta = {
+        "location": {
+            "name": location.name,
+            "latitude": location.latitude,
+            "longitude": location.longitude,
+            "altitude": location.altitude,
+            "timezone": location.timezone,
+            "country": location.country,
+        },
+        "request": {
+            "place": place,
+            "start": t0.strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "end": t1.strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "days": days,
+            "offline": offline,
+        },
+        "sources": {
+            "geocoding": geo_meta.to_dict(),
+            "weather": w_meta.to_dict(),
+            "carbon_intensity": c_meta.to_dict(),
+            "prices": p_meta.to_dict(),
+        },
+    }
+    (out / "meta.json").write_text(
+        json.dumps(meta, indent=2, ensure_ascii=False) + "\n", encoding="utf-8"
+    )
+    for label, m, n in (
+        ("weather", w_meta, len(weather)),
+        ("carbon", c_meta, len(carbon)),
+        ("prices", p_meta, len(prices)),
+    ):
+        why = f" (fallback: {m.fallback_reason})" if m.fallback_used else ""
+        typer.echo(f"{label}: {n} rows from {m.source} [{m.kind}]{why}")
+    typer.echo(f"wrote {out}/weather.csv, carbon.csv, prices.csv, meta.json")
