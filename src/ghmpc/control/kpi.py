@@ -1,0 +1,346 @@
+"""Key performance indicators of a closed-loop run: the paper's economic table and more.
+
+:func:`compute_kpis` turns a trajectory table (:func:`ghmpc.sim.simulator.trajectory_frame`,
+optionally with the closed loop's solver columns) and the price and carbon-intensity series into
+a nested dict; :func:`kpi_table` and :func:`league_table` lay it out like the paper's table
+(Wadinger et al., ECC 2025, Table I; SPEC §4.3 and §9.1), :func:`to_markdown` prints it.
+
+Sign convention of the EUR rows, as in the paper: revenues are positive, costs negative, and
+``total`` is their sum. Definitions: ``docs/kpis.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ghmpc.control.base import Economics, Limits
+from ghmpc.errors import ParameterError, check_range
+from ghmpc.model.actuators import ACTUATOR_NAMES
+from ghmpc.model.model import GreenhouseModel
+
+#: Joules per kWh.
+J_PER_KWH = 3.6e6
+#: Input columns of the trajectory table, in model order.
+INPUT_COLUMNS: tuple[str, ...] = tuple(f"u_{a}" for a in ACTUATOR_NAMES)
+#: Electrical loads priced by the KPIs: the four actuators and the solver.
+LOADS: tuple[str, ...] = (*ACTUATOR_NAMES, "solver")
+#: Keys of the EUR rows, in table order.
+EUR_ROWS: tuple[str, ...] = (
+    "lettuce_revenue",
+    *(f"energy_{a}" for a in LOADS),
+    *(f"co2_{a}" for a in LOADS),
+    "seedlings",
+)
+#: Labels of the paper's table, per EUR row.
+ROW_LABELS: dict[str, str] = {
+    "lettuce_revenue": "Lettuce profit",
+    "energy_fan": "Energy (Fan)",
+    "energy_heater": "Energy (Heater)",
+    "energy_humidifier": "Energy (Humidifier)",
+    "energy_co2": "Energy (CO2 gen.)",
+    "energy_solver": "Energy (Solver)",
+    "co2_fan": "CO2 (Fan)",
+    "co2_heater": "CO2 (Heater)",
+    "co2_humidifier": "CO2 (Humidifier)",
+    "co2_co2": "CO2 (CO2 gen.)",
+    "co2_solver": "CO2 (Solver)",
+    "seedlings": "Seedlings",
+    "total": "Total",
+}
+#: Physical and limit rows :func:`league_table` adds with ``physical=True``: (section, key, label).
+PHYSICAL_ROWS: tuple[tuple[str, str, str], ...] = (
+    ("physical", "energy_total_kwh", "Energy [kWh]"),
+    ("physical", "emissions_total_kg", "Emissions [kg CO2e]"),
+    ("physical", "fresh_weight_end_g_m2", "Fresh weight at end [g/m²]"),
+    ("physical", "yield_increase_pct", "Yield increase [%]"),
+    ("limits_hours", "co2_above_max", "CO2 above limit [h]"),
+    ("limits_hours", "t_air_below_min", "Air below limit [h]"),
+    ("limits_hours", "t_air_above_max", "Air above limit [h]"),
+    ("limits_hours", "rh_above_max", "RH above limit [h]"),
+)
+#: Optional solver columns of the closed loop's trajectory table.
+SOLVER_COLUMNS: tuple[str, ...] = ("solve_time_s", "solver_status", "iterations", "converged",
+                                   "fallback")
+
+
+def _series(name: str, values: float | Sequence[float] | np.ndarray | None, n: int,
+            default: float | None = None) -> np.ndarray:
+    """A per-interval series of length ``n`` (a scalar is broadcast)."""
+    if values is None:
+        if default is None:
+            raise ParameterError(name, None, f"a series of {n} values or a number")
+        values = default
+    arr = np.asarray(values, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    arr = arr.ravel()
+    if arr.shape != (n,):
+        raise ParameterError(name, f"{arr.shape[0]} values", f"{n} values, one per interval",
+                             "the trajectory has n + 1 rows for n intervals")
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(name, "non-finite values", "finite numbers")
+    return arr
+
+
+def _limit_hours(values: np.ndarray, outside: np.ndarray, dt: float) -> float:
+    return float(np.count_nonzero(outside & np.isfinite(values)) * dt / 3600.0)
+
+
+def _solver_stats(frame: pd.DataFrame, n: int, cpu: np.ndarray | None) -> dict[str, Any]:
+    """Statistics of the optional solver columns over the ``n`` decision rows."""
+    rows = frame.iloc[:n]
+    out: dict[str, Any] = {"steps": n}
+    out["cpu_s_total"] = float(cpu.sum()) if cpu is not None else 0.0
+    if "solve_time_s" in rows:
+        t = pd.to_numeric(rows["solve_time_s"], errors="coerce").dropna().to_numpy(float)
+        if t.size:
+            out.update(solve_time_median_s=float(np.median(t)),
+                       solve_time_p95_s=float(np.percentile(t, 95)),
+                       solve_time_max_s=float(t.max()),
+                       solve_time_mean_s=float(t.mean()),
+                       solve_time_total_s=float(t.sum()))
+    if "iterations" in rows:
+        it = pd.to_numeric(rows["iterations"], errors="coerce").dropna().to_numpy(float)
+        if it.size:
+            out["iterations_mean"] = float(it.mean())
+            out["iterations_max"] = int(it.max())
+    if "converged" in rows:
+        c = rows["converged"].dropna()
+        if len(c):
+            out["converged_share"] = float(c.astype(bool).mean())
+    if "fallback" in rows:
+        out["fallbacks"] = int(rows["fallback"].dropna().astype(bool).sum())
+    if "solver_status" in rows:
+        counts = rows["solver_status"].dropna().astype(str).value_counts()
+        out["status_counts"] = {str(k): int(v) for k, v in counts.items()}
+    return out
+
+
+def compute_kpis(
+    model: GreenhouseModel,
+    frame: pd.DataFrame,
+    dt: float,
+    price: float | Sequence[float] | np.ndarray,
+    carbon_intensity: float | Sequence[float] | np.ndarray,
+    economics: Economics | None = None,
+    limits: Limits | None = None,
+    *,
+    solver_cpu_s: Sequence[float] | np.ndarray | None = None,
+    seed_dry_weight: Sequence[float] | np.ndarray | None = None,
+) -> dict[str, Any]:
+    """KPIs of a run: the paper's economic rows, energy and emissions, limits and solver figures.
+
+    Parameters
+    ----------
+    model
+        The model that was simulated (actuator powers, cultivated area, dry-matter ratio).
+    frame
+        Trajectory table of ``n + 1`` rows (:func:`~ghmpc.sim.simulator.trajectory_frame`):
+        states at the interval boundaries, inputs ``u_*`` [%] of row ``k`` applied over interval
+        ``k`` (the last row's inputs are NaN), and optionally the solver columns
+        ``solve_time_s, solver_status, iterations, converged, fallback``.
+    dt
+        Sampling interval. [s]
+    price
+        Electricity price per interval, (n,) or a number. [EUR/kWh]
+    carbon_intensity
+        Grid carbon intensity per interval, (n,) or a number. [gCO2eq/kWh]
+    economics
+        Lettuce price, social cost of CO2 and CPU power (default :class:`Economics`).
+    limits
+        Operating limits whose violation is counted in hours (default :class:`Limits`).
+    solver_cpu_s
+        Process CPU time of each decision, (n,), priced as the solver's electricity
+        (``cpu_power`` per busy core). None: no solver energy. [s]
+    seed_dry_weight
+        ``[x_sdw, x_nsdw]`` bought as seedlings, before any spin-up; default: the first row. [g m⁻²]
+
+    Returns
+    -------
+    ``{"eur": {...}, "physical": {...}, "limits_hours": {...}, "solver": {...}, "meta": {...},
+    "total": eur total}``, plain Python numbers (JSON-ready). EUR rows: revenues positive, costs
+    negative; ``total`` is their sum.
+    """
+    economics = Economics() if economics is None else economics
+    limits = Limits() if limits is None else limits
+    dt = check_range("dt", dt, 0, None, low_open=True, unit="s")
+    missing = [c for c in (*INPUT_COLUMNS, "t_air", "co2_ppm", "rh", "x_sdw", "x_nsdw")
+               if c not in frame]
+    if missing:
+        raise ParameterError("frame columns", missing, "a trajectory table with states and inputs",
+                             "build it with ghmpc.sim.simulator.trajectory_frame")
+    n = len(frame) - 1
+    if n < 1:
+        raise ParameterError("frame", f"{len(frame)} rows", "at least 2 rows (n + 1 for n intervals)")
+    u = frame.loc[:, list(INPUT_COLUMNS)].to_numpy(float)[:n]
+    if not np.all(np.isfinite(u)):
+        bad = int(np.argmax(~np.isfinite(u).all(axis=1)))
+        raise ParameterError("frame inputs", f"NaN in row {bad}",
+                             f"finite inputs in the first {n} rows (only the last row's are empty)")
+    price_k = _series("price", price, n)
+    intensity_k = _series("carbon_intensity", carbon_intensity, n)
+    cpu = None if solver_cpu_s is None else _series("solver_cpu_s", solver_cpu_s, n)
+    if cpu is not None and np.any(cpu < 0):
+        raise ParameterError("solver_cpu_s", float(cpu.min()), "CPU times >= 0 s")
+
+    # Electric power per interval [W]: P_a = (p_unit a_max / η) / 100 · clip(u, 0, 100)  (SPEC §4.1)
+    per_pct = np.asarray(model.actuators.unit_powers_over_eff, dtype=float)  # type: ignore[union-attr]
+    power = np.clip(u, 0.0, 100.0) * per_pct  # (n, 4)
+    solver_power = np.zeros(n) if cpu is None else cpu / dt * economics.cpu_power  # mean W
+    power_all = np.column_stack([power, solver_power])  # (n, 5), loads in LOADS order
+    kwh = power_all * dt / J_PER_KWH  # (n, 5)
+    grams = kwh * intensity_k[:, None]  # gCO2eq
+    energy_eur = -(kwh * price_k[:, None]).sum(axis=0)
+    co2_eur = -economics.social_cost_co2 * grams.sum(axis=0)
+
+    # Crop: fresh weight over the cultivated area (SPEC §4.3)
+    a_c = model.surfaces.cultivated_fraction * model.geometry.floor_area  # type: ignore[union-attr]
+    dry_ratio = model.lettuce.dry_ratio
+    dw_end = float(frame["x_sdw"].iloc[-1] + frame["x_nsdw"].iloc[-1])
+    if seed_dry_weight is None:
+        dw_start = float(frame["x_sdw"].iloc[0] + frame["x_nsdw"].iloc[0])
+    else:
+        seed = np.asarray(seed_dry_weight, dtype=float).ravel()
+        if seed.shape != (2,) or not np.all(seed >= 0):
+            raise ParameterError("seed_dry_weight", seed.tolist(), "[x_sdw, x_nsdw] >= 0 g/m²")
+        dw_start = float(seed.sum())
+    fresh_end = dw_end / dry_ratio
+    fresh_start = dw_start / dry_ratio
+
+    eur: dict[str, float] = {"lettuce_revenue": economics.lettuce_price * fresh_end * a_c}
+    for j, load in enumerate(LOADS):
+        eur[f"energy_{load}"] = float(energy_eur[j])
+    for j, load in enumerate(LOADS):
+        eur[f"co2_{load}"] = float(co2_eur[j])
+    eur["seedlings"] = -economics.lettuce_price * fresh_start * a_c
+    eur["total"] = float(sum(eur[r] for r in EUR_ROWS))
+
+    physical: dict[str, float] = {}
+    for j, load in enumerate(LOADS):
+        physical[f"energy_{load}_kwh"] = float(kwh[:, j].sum())
+    physical["energy_total_kwh"] = float(kwh.sum())
+    for j, load in enumerate(LOADS):
+        physical[f"emissions_{load}_kg"] = float(grams[:, j].sum() / 1000.0)
+    physical["emissions_total_kg"] = float(grams.sum() / 1000.0)
+    co2_max_kg_h = model.actuators.co2.max_actuation  # type: ignore[union-attr]
+    physical["co2_injected_kg"] = float((np.clip(u[:, 3], 0, 100) / 100 * co2_max_kg_h).sum()
+                                        * dt / 3600.0)
+    physical.update(
+        dry_weight_start_g_m2=dw_start,
+        dry_weight_end_g_m2=dw_end,
+        fresh_weight_start_g_m2=fresh_start,
+        fresh_weight_end_g_m2=fresh_end,
+        yield_increase_pct=(fresh_end / fresh_start - 1.0) * 100.0 if fresh_start > 0 else math.nan,
+        harvest_kg=fresh_end * a_c / 1000.0,
+        mean_price_eur_kwh=float(price_k.mean()),
+        mean_carbon_intensity_g_kwh=float(intensity_k.mean()),
+    )
+
+    # Limits: the state at the end of each interval stands for that interval (rows 1..n)
+    t_air = frame["t_air"].to_numpy(float)[1:]
+    co2 = frame["co2_ppm"].to_numpy(float)[1:]
+    rh = frame["rh"].to_numpy(float)[1:]
+    limits_hours = {
+        "co2_above_max": _limit_hours(co2, co2 > limits.co2_max, dt),
+        "t_air_below_min": _limit_hours(t_air, t_air < limits.t_air_min, dt),
+        "t_air_above_max": _limit_hours(t_air, t_air > limits.t_air_max, dt),
+        "rh_above_max": _limit_hours(rh, rh > limits.rh_max, dt),
+    }
+    physical.update(
+        t_air_min_c=float(np.nanmin(t_air)), t_air_max_c=float(np.nanmax(t_air)),
+        co2_max_ppm=float(np.nanmax(co2)), rh_max_pct=float(np.nanmax(rh)),
+    )
+
+    meta = {
+        "n_steps": n, "dt_s": dt, "hours": n * dt / 3600.0, "cultivated_area_m2": float(a_c),
+        "lettuce_price_eur_g": economics.lettuce_price,
+        "social_cost_eur_g": economics.social_cost_co2, "cpu_power_w": economics.cpu_power,
+        "limits": {"co2_max": limits.co2_max, "t_air_min": limits.t_air_min,
+                   "t_air_max": limits.t_air_max, "rh_max": limits.rh_max},
+    }
+    return {
+        "eur": eur,
+        "physical": physical,
+        "limits_hours": limits_hours,
+        "solver": _solver_stats(frame, n, cpu),
+        "meta": meta,
+        "total": eur["total"],
+    }
+
+
+def kpi_table(kpis: Mapping[str, Any], column: str = "EUR") -> pd.DataFrame:
+    """The EUR rows of one run, labelled like the paper's table (one column ``column``)."""
+    eur = kpis["eur"]
+    keys = [*EUR_ROWS, "total"]
+    df = pd.DataFrame({column: [float(eur[k]) for k in keys]},
+                      index=pd.Index([ROW_LABELS[k] for k in keys], name="KPI"))
+    return df
+
+
+def league_table(runs: Mapping[str, Mapping[str, Any]], *, physical: bool = False) -> pd.DataFrame:
+    """One column per controller (``name -> kpis``), rows as in :func:`kpi_table`; with
+    ``physical`` also energy, emissions, final fresh weight, yield increase and limit hours."""
+    if not runs:
+        raise ParameterError("runs", {}, "at least one run (name -> kpis)")
+    cols = [kpi_table(k, column=name) for name, k in runs.items()]
+    df = pd.concat(cols, axis=1)
+    if physical:
+        extra = pd.DataFrame(
+            {name: [float(k[sec][key]) for sec, key, _ in PHYSICAL_ROWS] for name, k in runs.items()},
+            index=pd.Index([label for _, _, label in PHYSICAL_ROWS], name="KPI"),
+        )
+        df = pd.concat([df, extra])
+    return df
+
+
+def _format_value(v: Any, floatfmt: str | None) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool | np.bool_):
+        return str(bool(v))
+    if isinstance(v, int | np.integer):
+        return str(int(v))
+    if isinstance(v, float | np.floating):
+        f = float(v)
+        if math.isnan(f):
+            return ""
+        if floatfmt is not None:
+            return format(f, floatfmt)
+        if f == 0.0:
+            return "0"
+        if abs(f) < 0.01:
+            return f"{f:.3g}"  # the paper's solver rows are ~1e-3 EUR
+        return f"{f:,.2f}"
+    return str(v)
+
+
+def to_markdown(df: pd.DataFrame, floatfmt: str | None = None) -> str:
+    """A GitHub-flavoured Markdown table of ``df``, index first, numbers right-aligned.
+
+    Written here so that reports need no ``tabulate``. ``floatfmt`` (e.g. ``".2f"``) formats all
+    floats; by default two decimals with thousands separators, three significant digits below 0.01.
+    """
+    header = [str(df.index.name or ""), *(str(c) for c in df.columns)]
+    body = [[str(idx), *(_format_value(v, floatfmt) for v in row)]
+            for idx, row in zip(df.index, df.itertuples(index=False), strict=True)]
+    numeric = [False] + [pd.api.types.is_numeric_dtype(df[c]) for c in df.columns]
+    widths = [max([len(header[j]), 3, *(len(r[j]) for r in body)]) for j in range(len(header))]
+
+    def line(cells: list[str]) -> str:
+        return "| " + " | ".join(c.rjust(w) if num else c.ljust(w)
+                                 for c, w, num in zip(cells, widths, numeric, strict=True)) + " |"
+
+    rule = "| " + " | ".join(("-" * (w - 1) + ":") if num else "-" * w
+                             for w, num in zip(widths, numeric, strict=True)) + " |"
+    return "\n".join([line(header), rule, *(line(r) for r in body)]) + "\n"
+
+
+__all__ = [
+    "EUR_ROWS", "INPUT_COLUMNS", "LOADS", "ROW_LABELS", "compute_kpis", "kpi_table",
+    "league_table", "to_markdown",
+]
