@@ -284,11 +284,15 @@ _FILTER = RedactingFilter()
 
 
 def install_redacting_filter(*logger_names: str) -> None:
-    """Add the shared :class:`RedactingFilter` to the named loggers (idempotent)."""
-    for name in logger_names:
-        logger = logging.getLogger(name)
-        if _FILTER not in logger.filters:
-            logger.addFilter(_FILTER)
+    """Add the shared :class:`RedactingFilter` to the named loggers and to all their existing
+    child loggers (a logger's filters do not apply to its children's records); idempotent."""
+    existing = [n for n in logging.root.manager.loggerDict if isinstance(n, str)]
+    for prefix in logger_names:
+        names = {prefix} | {n for n in existing if n.startswith(prefix + ".")}
+        for name in sorted(names):
+            logger = logging.getLogger(name)
+            if _FILTER not in logger.filters:
+                logger.addFilter(_FILTER)
 
 
 def get_json(

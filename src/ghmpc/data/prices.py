@@ -51,16 +51,7 @@ DEFAULT_ZONE = "DEFAULT"
 #: Longest run of missing hours inside the data that is bridged (by holding the last price). [h]
 MAX_INTERIOR_GAP_H = 3
 #: Loggers of libraries that log full request URLs, which hold the ENTSO-E token.
-URL_LOGGERS = (
-    "entsoe",
-    "entsoe.entsoe",
-    "entsoe.decorators",
-    "urllib3.connectionpool",
-    "requests_cache.session",
-    "requests_cache.policy.actions",
-    "requests_cache.backends.base",
-    "requests_cache.backends.sqlite",
-)
+URL_LOGGERS = ("entsoe", "urllib3", "requests_cache", "requests")
 
 _HOUR = pd.Timedelta(hours=1)
 _DAY = pd.Timedelta(days=1)

@@ -96,6 +96,39 @@ def openmeteo(start: str, end_date: str, *, quarter: bool, null_tail_h: int = 0)
     return out
 
 
+def entsoe_day_ahead(start: str, hours: int) -> str:
+    """ENTSO-E Publication_MarketDocument (A44, day-ahead prices) for SK, hourly, EUR/MWh:
+    price of hour i = 80 + i."""
+    end = (pd.Timestamp(start) + pd.Timedelta(hours=hours)).strftime("%Y-%m-%dT%H:%MZ")
+    points = "".join(
+        f"<Point><position>{i + 1}</position><price.amount>{80 + i:.2f}</price.amount></Point>"
+        for i in range(hours)
+    )
+    return (
+        '<?xml version="1.0" encoding="utf-8"?>\n'
+        '<Publication_MarketDocument xmlns="urn:iec62325.351:tc57wg16:451-3:publicationdocument:7:3">\n'
+        "<mRID>fixture</mRID><revisionNumber>1</revisionNumber><type>A44</type>\n"
+        f"<period.timeInterval><start>{start}</start><end>{end}</end></period.timeInterval>\n"
+        "<TimeSeries><mRID>1</mRID><businessType>A62</businessType>\n"
+        '<in_Domain.mRID codingScheme="A01">10YSK-SEPS-----K</in_Domain.mRID>\n'
+        '<out_Domain.mRID codingScheme="A01">10YSK-SEPS-----K</out_Domain.mRID>\n'
+        "<currency_Unit.name>EUR</currency_Unit.name><price_Measure_Unit.name>MWH</price_Measure_Unit.name>\n"
+        "<curveType>A01</curveType>\n"
+        f"<Period><timeInterval><start>{start}</start><end>{end}</end></timeInterval>"
+        f"<resolution>PT60M</resolution>\n{points}\n</Period>\n"
+        "</TimeSeries></Publication_MarketDocument>\n"
+    )
+
+
+ENTSOE_NO_MATCHING_DATA = (
+    '<?xml version="1.0" encoding="utf-8"?>\n'
+    '<Acknowledgement_MarketDocument xmlns="urn:iec62325.351:tc57wg16:451-1:acknowledgementdocument:7:0">'
+    "<mRID>fixture</mRID><Reason><code>999</code>"
+    "<text>No matching data found for Data item Energy Prices [12.1.D]</text></Reason>"
+    "</Acknowledgement_MarketDocument>\n"
+)
+
+
 def write(name: str, payload: object) -> None:
     (HERE / name).write_text(
         json.dumps(payload, ensure_ascii=False, indent=1) + "\n", encoding="utf-8"
@@ -246,6 +279,11 @@ def main() -> None:
             }
         )
     write("uk_carbon_intensity.json", {"data": data})
+    # ENTSO-E day-ahead prices (XML; entsoe-py parses it): 4 days from 2024-10-09T22:00Z
+    (HERE / "entsoe_day_ahead_sk.xml").write_text(
+        entsoe_day_ahead("2024-10-09T22:00Z", 96), encoding="utf-8"
+    )
+    (HERE / "entsoe_no_matching_data.xml").write_text(ENTSOE_NO_MATCHING_DATA, encoding="utf-8")
     write(
         "uk_error.json",
         {

@@ -1,0 +1,144 @@
+"""`ghmpc data fetch` sub-app, run on its own with typer's CliRunner."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from ghmpc.data.cli import app
+from ghmpc.data.weather import read_weather_csv
+
+runner = CliRunner()
+
+
+def test_help_lists_fetch():
+    result = runner.invoke(app, ["--help"])
+    assert result.exit_code == 0 and "fetch" in result.output
+
+
+def test_fetch_offline_writes_all_files(tmp_path, mocked):
+    pytest.importorskip("ghmpc.data.offline")
+    out = tmp_path / "run"
+    result = runner.invoke(
+        app,
+        [
+            "fetch",
+            "--place",
+            "Bratislava",
+            "--start",
+            "2024-10-11",
+            "--days",
+            "15",
+            "--out",
+            str(out),
+            "--offline",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    assert len(mocked.calls) == 0
+    weather = read_weather_csv(out / "weather.csv")
+    assert weather.index[0] <= pd.Timestamp("2024-10-11T00:00Z")
+    assert weather.index[-1] >= pd.Timestamp("2024-10-26T00:00Z")
+    for name, column in (("carbon.csv", "carbon_intensity"), ("prices.csv", "price")):
+        frame = pd.read_csv(out / name, index_col="time", parse_dates=["time"])
+        assert list(frame.columns) == [column]
+        assert len(frame) == 15 * 24 + 1
+        assert str(frame.index.tz) == "UTC"
+    meta = json.loads((out / "meta.json").read_text(encoding="utf-8"))
+    assert meta["location"]["name"] == "Bratislava" and meta["location"]["country"] == "SK"
+    assert set(meta["sources"]) == {"geocoding", "weather", "carbon_intensity", "prices"}
+    for entry in meta["sources"].values():
+        assert (
+            entry["kind"] == "offline default"
+            and entry["fallback_reason"] == "offline mode requested"
+        )
+    assert meta["request"]["end"] == "2024-10-26T00:00:00Z"
+    assert "prices:" in result.output and "offline default" in result.output
+
+
+def test_fetch_unknown_place_offline(tmp_path):
+    result = runner.invoke(
+        app,
+        [
+            "fetch",
+            "--place",
+            "Atlantis",
+            "--start",
+            "2024-10-11",
+            "--out",
+            str(tmp_path),
+            "--offline",
+        ],
+    )
+    assert result.exit_code == 1
+    assert "no place named 'Atlantis'" in result.output
+
+
+def test_fetch_bad_date(tmp_path):
+    result = runner.invoke(
+        app, ["fetch", "--place", "Oslo", "--start", "someday", "--out", str(tmp_path), "--offline"]
+    )
+    assert result.exit_code != 0
+    assert "not a date" in result.output
+
+
+def test_fetch_online_with_mocked_sources(tmp_path, monkeypatch):
+    """The command wires the four getters; the getters' own behaviour is tested elsewhere."""
+    from ghmpc.data import sources
+    from ghmpc.data.location import BRATISLAVA
+
+    seen = {}
+
+    def fake(name, result):
+        def getter(*args, **kwargs):
+            seen[name] = kwargs.get("offline")
+            meta = sources.SourceMeta(
+                name, "live", "2024-10-11T00:00:00Z", False, False, None, "https://x", "L"
+            )
+            return result, meta
+
+        return getter
+
+    idx = pd.date_range("2024-10-11", periods=25, freq="h", tz="UTC")
+    weather = pd.DataFrame(
+        {
+            "temp_air": 10.0,
+            "relative_humidity": 70.0,
+            "wind_speed": 1.0,
+            "ghi": 0.0,
+            "dni": 0.0,
+            "dhi": 0.0,
+        },
+        index=idx,
+    )
+    monkeypatch.setattr(sources, "geocode", fake("geocoding", BRATISLAVA))
+    monkeypatch.setattr(sources, "get_weather", fake("weather", weather))
+    monkeypatch.setattr(
+        sources,
+        "get_carbon_intensity",
+        fake("carbon", pd.DataFrame({"carbon_intensity": 100.0}, index=idx)),
+    )
+    monkeypatch.setattr(
+        sources, "get_prices", fake("prices", pd.DataFrame({"price": 0.1}, index=idx))
+    )
+    result = runner.invoke(
+        app,
+        [
+            "fetch",
+            "--place",
+            "Bratislava",
+            "--start",
+            "2024-10-11",
+            "--days",
+            "1",
+            "--out",
+            str(tmp_path),
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    assert seen == {"geocoding": False, "weather": False, "carbon": False, "prices": False}
+    meta = json.loads((tmp_path / "meta.json").read_text(encoding="utf-8"))
+    assert meta["sources"]["weather"]["kind"] == "live"
