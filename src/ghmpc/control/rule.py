@@ -4,8 +4,8 @@ The rule-based controller is the kind of climate computer growers run (SPEC §0 
 heating set point that differs between day and night, ventilation on temperature and on
 humidity, humidification when the air is dry, and CO2 dosing to a daytime set point. Every rule is
 a smoothed proportional controller, the sigmoid "proportional control" function of GreenLight
-(Katzin et al. 2021, Eq. 4; Katzin et al. 2020, doi:10.1016/j.biosystemseng.2020.03.010),
-see :func:`proportional_control`.
+(Katzin et al. 2021, Eq. 4, as cited in SPEC §0 item 5; the GreenLight model of Katzin et al.
+2020), see :func:`proportional_control`.
 
 A rule controller needs no forecast beyond the current instant (``horizon = 0``); it reads the
 current disturbance row ``forecast.disturbances[0]`` for the outdoor temperature and the solar
@@ -248,8 +248,9 @@ class RuleBasedController:
 
     * ``dt=None`` (sampled): the rules are evaluated on the measured state at each step and held
       over the step, as a climate computer polled once per step would do. The default heater
-      (≈ 500 W per m² of floor) swings the air by ≈ 20 K within a 300 s step, far more than a 2 K
-      band, so sampled at minutes this loop limit-cycles (heater 0 / 100 % on alternate steps).
+      (≈ 500 W per m² of floor, acting on the air alone) moves the air by 10–15 K within a 300 s
+      step, far more than a 2 K band, so sampled at minutes the loop limit-cycles (heater 0 and
+      100 % on alternate steps, air 10 ↔ 21 °C on a 0 °C night); CO2 dosing does the same.
     * ``dt`` in seconds (continuous): the rules run continuously, as a climate computer does,
       against the model over the coming step, and the input applied is their average over the
       step. This needs the model as the plant between samples (the MPC gets the same model) and
