@@ -30,7 +30,7 @@ The result is a frame of instantaneous values at the API's stamps, as the weathe
 (:mod:`ghmpc.data.weather`). Without the shift, radiation would lag the sun by Δ/2 (30 min for
 hourly data). Interpolating interval means slightly flattens the daily peak: on a clear
 (sinusoidal) day by about 1 % for hourly data and under 0.1 % for 15-minute data, while the
-daily irradiation is kept to within 0.01 % (checked in the tests).
+daily irradiation is kept to within 0.02 % (checked in the tests).
 
 Data licence: Open-Meteo, CC BY 4.0 (attribution "Weather data by Open-Meteo.com"); the
 archive is built on ERA5 (Copernicus Climate Change Service).

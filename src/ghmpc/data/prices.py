@@ -145,7 +145,7 @@ def default_prices(start: Any, end: Any, zone: str) -> pd.DataFrame:
     row = table.loc[zone]
     profile = np.array([float(row[f"h{h:02d}"]) for h in range(24)])
     local_hours = grid.tz_convert(str(row["timezone"])).hour.to_numpy()
-    price = float(row["mean_eur_per_kwh"]) * profile[local_hours]
+    price = np.round(float(row["mean_eur_per_kwh"]) * profile[local_hours], 6)
     frame = pd.DataFrame({"price": price}, index=grid)
     notes.append(
         f"yearly mean {float(row['mean_eur_per_kwh']):.3f} EUR/kWh times a typical "
