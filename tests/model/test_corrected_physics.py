@@ -349,9 +349,9 @@ def equilibrium_point(m: GreenhouseModel, rh: float):
 
 def test_saturated_equilibrium_is_a_fixed_point_of_the_climate(model):
     """At 100 % RH no surface can evaporate or condense and leaves cannot transpire, so with no
-    temperature difference anywhere all thermal and vapour derivatives vanish; CO2 changes only
-    by night-time respiration (inside CO2 is at its outdoor value here only to within the
-    ppm-to-density conversion at equal temperature, which is exact)."""
+    temperature difference anywhere all thermal and vapour derivatives vanish. Inside CO2 is
+    the outdoor 400 ppm at the same temperature, so ventilation carries none and CO2 changes
+    only by night-time respiration."""
     x, u, d = equilibrium_point(model, rh=100.0)
     xdot = xdot_of(model, x, u, d)
     f = model.fluxes(x, u, d)
