@@ -347,6 +347,19 @@ def equilibrium_point(m: GreenhouseModel, rh: float):
     return x, np.zeros(4), d
 
 
+#: Largest net heat [W] a compartment may receive at equilibrium. In exact arithmetic it is 0;
+#: floating-point noise is ~1e-10 W. A smoothed clip biased at its kink (e.g. max(z, 0)
+#: written as (z + sqrt(z² + w²))/2, which is w/2 at z = 0) shows up as ~w/2 W here.
+EQUILIBRIUM_W = 1e-6
+
+
+def net_heat(m: GreenhouseModel, xdot: np.ndarray, f: dict[str, float]) -> dict[str, float]:
+    """cap_k · dT_k/dt per compartment and V·H_fg·dC_w/dt. [W]"""
+    out = {STATES[j]: f[c] * xdot[j] for j, c in enumerate(CAPS)}
+    out["c_w"] = m.geometry.volume * m.constants.h_fg * xdot[I_CW]
+    return out
+
+
 def test_saturated_equilibrium_is_a_fixed_point_of_the_climate(model):
     """At 100 % RH no surface can evaporate or condense and leaves cannot transpire, so with no
     temperature difference anywhere all thermal and vapour derivatives vanish. Inside CO2 is
@@ -355,9 +368,10 @@ def test_saturated_equilibrium_is_a_fixed_point_of_the_climate(model):
     x, u, d = equilibrium_point(model, rh=100.0)
     xdot = xdot_of(model, x, u, d)
     f = model.fluxes(x, u, d)
-    for j in range(7):
-        assert abs(xdot[j]) < 1e-12, STATES[j]
-    assert abs(xdot[I_CW]) < 1e-15
+    for name, watts in net_heat(model, xdot, f).items():
+        assert abs(watts) < EQUILIBRIUM_W, f"{name}: {watts} W at equilibrium"
+    for name in (*LATENT_TERMS, "q_transp_veg_air"):
+        assert abs(f[name]) < EQUILIBRIUM_W, f"{name}: {f[name]} W at zero vapour deficit"
     assert f["c_co2_out"] == pytest.approx(x[I_CC], rel=1e-12)
     assert xdot[I_CC] == pytest.approx(f["mc_resp"], rel=1e-9)
     assert f["mc_resp"] > 0.0
@@ -376,9 +390,11 @@ def test_unsaturated_equilibrium_moves_only_by_evaporation(model):
     sensible = [n for n in f if n.startswith(("q_conv", "q_rad", "q_cond", "q_vent", "q_sun"))]
     for name in sensible:
         assert f[name] == 0.0, name
-    for j in (I_T_COVER, I_T_AIR, I_T_FLOOR, I_T_SOIL):
-        assert abs(xdot[j]) < 1e-15, STATES[j]
-    assert f["q_lat_air_cover"] == 0.0 and f["q_lat_air_floor"] == 0.0
+    heat = net_heat(model, xdot, f)
+    for name in ("t_cover", "t_air", "t_floor", "t_soil"):
+        assert abs(heat[name]) < EQUILIBRIUM_W, f"{name}: {heat[name]} W at equilibrium"
+    for name in ("q_lat_air_cover", "q_lat_air_floor"):
+        assert abs(f[name]) < EQUILIBRIUM_W, f"{name}: {f[name]} W of condensation at 60 % RH"
     assert f["q_transp_veg_air"] > 0.0
     assert f["q_lat_air_mat"] < 0.0 and f["q_lat_air_tray"] < 0.0
     for j in (I_T_VEG, I_T_MAT, I_T_TRAY):
