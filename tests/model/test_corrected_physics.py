@@ -285,10 +285,6 @@ def test_flux_signs_and_sunlight_budget(model, point):
     assert absorbed <= d[5] + d[6] + 1e-9
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "SPEC §2.6 canopy fit a_v,rNIR = 0.67 - 0.06e^(-0.08θ) - (0.68 - 0.5e^(-0.11θ))e^(-k LAI) "
-    "is negative for LAI below ~0.1 at high sun (and a_v,rVIS = 0.94 - 0.95e^(-k LAI) < 0 at "
-    "LAI -> 0), so sunlight cools a young canopy; corrected variant should clamp at 0"))
 def test_absorbed_sunlight_on_the_canopy_is_not_negative(model):
     x = np.array(X_INIT)
     x[9] = 0.5  # LAI 0.0375, a young crop inside the operating box

@@ -114,7 +114,7 @@ def test_dew_point_matches_psychrolib_over_water(t_air, rh):
 
 
 def test_unknown_sky_model_is_rejected():
-    with pytest.raises(ValueError, match="sky model"):
+    with pytest.raises(ValueError, match="sky_model"):
         sky_temperature(np.array([10.0]), np.array([50.0]), model="ideal")  # type: ignore[arg-type]
 
 
@@ -161,10 +161,6 @@ def test_vertical_walls_facing_away_from_the_sun_get_no_direct_light(times, sun,
     assert lit_somewhere > 0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG (reported): surface_irradiance keeps pvlib's poa_direct when the sun is below the "
-    "horizon; a vertical wall facing the sun's azimuth gets DNI·sin z·cos Δaz > 0 at night "
-    "whenever DNI > 0 there (measured data near twilight). Mask where apparent_zenith >= 90."))
 def test_no_direct_light_when_the_sun_is_below_the_horizon(times, sun, flat_house):
     n = len(times)
     dni = np.full(n, DNI)  # a source that reports DNI even at twilight/night

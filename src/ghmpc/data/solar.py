@@ -14,6 +14,7 @@ import pandas as pd
 import pvlib
 
 from ghmpc.data.location import Location
+from ghmpc.errors import ParameterError
 from ghmpc.model.geometry import Geometry
 from ghmpc.model.parameters import SkyModel, Variant
 
@@ -54,7 +55,8 @@ def sky_temperature(
         Wind at 10 m [m s⁻¹], used only by ``apparent``.
     model
         ``berdahl_martin``: clear-sky emissivity from the dew point, Berdahl & Martin (1984),
-        Sol. Energy 32:663, with their cloud correction; ``swinbank``: T_sky = 0.0552 T^1.5 [K],
+        Sol. Energy 32:663, with the cloud factor ``1 + 0.0224 n - 0.0035 n² + 0.00028 n³``
+        (n in tenths; attributed to Clark & Allen 1978 — verify before citing); ``swinbank``: T_sky = 0.0552 T^1.5 [K],
         Swinbank (1963), Q. J. R. Meteorol. Soc. 89:339; ``apparent``: the Australian
         apparent temperature (Steadman 1994), which the reference feeds as sky temperature
         (SPEC §7 A3).
@@ -74,7 +76,7 @@ def sky_temperature(
             np.asarray(cloud_cover, float), 0, 100) / 10.0
         eps = np.clip(eps_clear * (1 + 0.0224 * n - 0.0035 * n**2 + 0.00028 * n**3), 0.2, 1.0)
         return eps**0.25 * (t + 273.15) - 273.15
-    raise ValueError(f"unknown sky model {model!r}; use 'berdahl_martin', 'swinbank' or 'apparent'")
+    raise ParameterError("sky_model", model, "'berdahl_martin', 'swinbank' or 'apparent'")
 
 
 def clear_sky(times: pd.DatetimeIndex, location: Location) -> pd.DataFrame:
@@ -106,12 +108,14 @@ def surface_irradiance(
     )
     direct = {}
     diffuse = {}
+    sun_up = (sp["apparent_zenith"] < 90.0).to_numpy()  # pvlib's poa_direct has no horizon check
     for srf in geometry.surfaces:
         poa = pvlib.irradiance.get_total_irradiance(
             srf.tilt, srf.azimuth, sp["apparent_zenith"], sp["azimuth"],
             dni=dni, ghi=ghi, dhi=dhi, albedo=ALBEDO, model="isotropic",
         )
-        direct[srf.name] = np.nan_to_num(np.clip(poa["poa_direct"].to_numpy(), 0, None))
+        direct[srf.name] = np.where(
+            sun_up, np.nan_to_num(np.clip(poa["poa_direct"].to_numpy(), 0, None)), 0.0)
         diffuse[srf.name] = np.nan_to_num(np.clip(poa["poa_diffuse"].to_numpy(), 0, None))
     return sp, pd.DataFrame(direct, index=times), pd.DataFrame(diffuse, index=times)
 

@@ -51,6 +51,26 @@ INPUTS: tuple[str, ...] = ("fan", "heater", "humidifier", "co2")
 EPS_DT = 1e-3  # K
 EPS_SQRT = 1e-12
 EPS_GR = 1e-6
+# Widths of the C4 blends (SPEC §7 C4): relative width of the regime switches in ln units,
+# and absolute widths of the clips
+W_REGIME = 0.02
+W_FLUX = 1.0  # W
+W_LAI = 0.01  # m2 m-2
+W_VPD = 0.01  # kPa
+W_DAY = 10.0  # W (the reference's leaf-irradiance switch is in whole-house watts)
+
+
+def _step(z: Any, width: float) -> Any:
+    """Smooth Heaviside step: 0 for z << -width, 1 for z >> width."""
+    return 0.5 * (1 + ca.tanh(z / width))
+
+
+def _smax(a: Any, b: Any, width: float) -> Any:
+    return 0.5 * (a + b + ca.sqrt((a - b) ** 2 + width**2))
+
+
+def _smin(a: Any, b: Any, width: float) -> Any:
+    return 0.5 * (a + b - ca.sqrt((a - b) ** 2 + width**2))
 
 
 @dataclass(frozen=True)
@@ -94,6 +114,18 @@ def greenhouse_rhs(x: Any, a: Any, d: Any, ctx: ModelContext) -> tuple[list[Any]
     """
     k, s, lp, v, geo = ctx.constants, ctx.surfaces, ctx.lettuce, ctx.variant, ctx.geometry
     smooth = v.smooth_numerics
+    sw = v.smooth_switches
+
+    def pos(z: Any, width: float) -> Any:
+        """[z]+; smooth variant: >= 0 everywhere, exactly 0 at z = 0, ~z for z >> width."""
+        if not sw:
+            return ca.fmax(z, 0.0)
+        x = z / width
+        softplus = ca.fmax(x, 0.0) + ca.log(1 + ca.exp(-ca.fabs(x)))
+        return width * softplus * ca.tanh(x) ** 2
+
+    def lo(a: Any, b: Any, width: float) -> Any:  # min(a, b)
+        return _smin(a, b, width) if sw else ca.fmin(a, b)
     t_c, t_i, t_v, t_m, t_p, t_f, t_s1, c_w, c_c, x_sdw, x_nsdw = (x[j] for j in range(11))
     r_fan, q_heater, hum_lph, co2_kgph = (a[j] for j in range(4))
     t_ext = d[0] + T_K
@@ -121,7 +153,7 @@ def greenhouse_rhs(x: Any, a: Any, d: Any, ctx: ModelContext) -> tuple[list[Any]
     c_w_ext = rh * saturation_vapour_density(t_ext)
     p_w = c_w * k.r_gas * t_i / k.m_water
     rho_i = ((k.p_atm - p_w) * k.m_air + p_w * k.m_water) / (k.r_gas * t_i)
-    lai = ca.fmin(lp.c_lar * x_sdw, lp.lai_max)
+    lai = lo(lp.c_lar * x_sdw, lp.lai_max, W_LAI)
     c_ce = 4e-4 * k.m_co2 * k.p_atm / (k.r_gas * t_ext)
     c_ppm = c_c * k.r_gas * t_i / (k.m_co2 * k.p_atm) * 1e6
     cap_air = vol * rho_i * k.c_air
@@ -134,6 +166,21 @@ def greenhouse_rhs(x: Any, a: Any, d: Any, ctx: ModelContext) -> tuple[list[Any]
         if smooth:
             gr = gr + EPS_GR
         re = vel * dchar / k.nu
+        if sw:
+            s_g = _step(ca.log(gr / 1e5), W_REGIME)
+            re = re + 1e-12
+            s_r = _step(ca.log(re / 2e4), W_REGIME)
+            nu_g = (1 - s_g) * 0.5 * gr**0.25 + s_g * 0.13 * gr**0.33
+            nu_r = (1 - s_r) * 0.6 * re**0.5 + s_r * 0.032 * re**0.8
+            w_free = _step(ca.log(nu_g / (nu_r + 1e-12)), W_REGIME)
+            nu = w_free * nu_g + (1 - w_free) * nu_r
+            sh = nu * (w_free * k.lewis**0.25 + (1 - w_free) * k.lewis**0.33)
+            q_v = area * nu * k.lam * (t1 - t2) / dchar
+            q_p = None
+            if c is not None:
+                q_p = (area * k.h_fg / (rho_i * k.c_air) * sh / k.lewis * k.lam / dchar
+                       * (c - saturation_vapour_density(t2)))
+            return q_v, q_p, nu
         nu_g = ca.if_else(gr < 1e5, 0.5 * gr**0.25, 0.13 * gr**0.33)
         nu_r = ca.if_else(re < 2e4, 0.6 * re**0.5, 0.032 * re**0.8)
         free = nu_g > nu_r
@@ -153,9 +200,9 @@ def greenhouse_rhs(x: Any, a: Any, d: Any, ctx: ModelContext) -> tuple[list[Any]
 
     q_conv_out_cover, _, _ = conv(s.d_cover, a_cov, t_ext, t_c, wind)
     q_conv_air_cover, qp_c, _ = conv(s.d_cover, a_cov, t_i, t_c, v_i, c_w)
-    q_lat_air_cover = ca.fmax(qp_c, 0.0)
+    q_lat_air_cover = pos(qp_c, W_FLUX)
     q_conv_air_floor, qp_f, _ = conv(s.d_floor, a_f, t_i, t_f, v_i, c_w)
-    q_lat_air_floor = ca.fmax(qp_f, 0.0)
+    q_lat_air_floor = pos(qp_f, W_FLUX)
     q_conv_air_veg, _, nu_iv = conv(s.d_veg, lai * a_p, t_i, t_v, v_i)
     h_v = nu_iv * k.lam / s.d_veg
     wet = s.mat_wet_fraction
@@ -170,11 +217,12 @@ def greenhouse_rhs(x: Any, a: Any, d: Any, ctx: ModelContext) -> tuple[list[Any]
     f_vc = 0.5
     f_vm = 0.5
     f_pf = 1.0
-    f_cv = ca.fmin(phi * lai, phi)
-    f_cm = ca.fmax(phi * (1 - lai), 0.0)
-    f_mc = ca.fmax(1 - lai, 0.0)
+    lai_1 = lo(lai, 1.0, W_LAI)  # share of the floor the canopy covers, at most 1
+    f_cv = phi * lai_1
+    f_mc = pos(1 - lai, W_LAI) if sw else ca.fmax(1 - lai, 0.0)
+    f_cm = phi * f_mc
     f_mv = 1 - f_mc
-    a_vvf = ca.fmin(lai * p_v * a_f, p_v * a_f)
+    a_vvf = lai_1 * p_v * a_f
 
     def rad(e1, e2, r1, r2, f12, f21, area, t1, t2):  # type: ignore[no-untyped-def]
         return e1 * e2 / (1 - r1 * r2 * f12 * f21) * k.sigma * area * f12 * (t1**4 - t2**4)
@@ -249,6 +297,10 @@ def greenhouse_rhs(x: Any, a: Any, d: Any, ctx: ModelContext) -> tuple[list[Any]
     am_r_nir = 0.05 + 0.06 * ca.exp(-0.08 * th) + (0.92 - 0.53 * ca.exp(-0.18 * th)) * ca.exp(
         -(0.48 + 0.54 * ca.exp(-0.13 * th)) * lai
     )
+    if smooth:
+        # the fitted coefficients dip below 0 for young plants (LAI -> 0): clamp at 0
+        av_r_nir, av_f_nir = ca.fmax(av_r_nir, 0.0), ca.fmax(av_f_nir, 0.0)
+        av_r_vis, av_f_vis = ca.fmax(av_r_vis, 0.0), ca.fmax(av_f_vis, 0.0)
     f_c = a_p / a_f
     f_nc = (a_f - a_p) / a_f
     inner = 1 - k.a_obs
@@ -278,15 +330,20 @@ def greenhouse_rhs(x: Any, a: Any, d: Any, ctx: ModelContext) -> tuple[list[Any]
     av_short = 0.83 * (1 - 0.70 * xi) * (1 + 0.58 * xi**2) * (0.88 - xi**2 + 0.12 * xi ** (8 / 3))
     lai_div = ca.fmax(lai, 1e-9) if smooth else lai  # C3
     i_leaf = q_sun_int * av_short / (2 * lai_div)
-    r_co2 = 1 + (i_leaf > 0) * 6.1e-7 * (c_ppm - 200) ** 2
+    day = ca.tanh(ca.fmax(i_leaf, 0.0) / W_DAY) if sw else (i_leaf > 0)
+    r_co2 = 1 + day * 6.1e-7 * (c_ppm - 200) ** 2
     vpd_kpa = vpd / 1000
-    r_vpd = ca.if_else(vpd_kpa < 0.8, 1 + 4.3 * vpd_kpa**2, 3.8)
+    if sw:
+        s_vpd = _step(vpd_kpa - 0.8, W_VPD)
+        r_vpd = (1 - s_vpd) * (1 + 4.3 * vpd_kpa**2) + s_vpd * 3.8
+    else:
+        r_vpd = ca.if_else(vpd_kpa < 0.8, 1 + 4.3 * vpd_kpa**2, 3.8)
     r_st = (82 * (q_sun_int + 4.3) / (q_sun_int + 0.54) * (1 + 0.023 * (t_v - T_K - 24.5) ** 2)
             * r_co2 * r_vpd)
     h_l = 2 * lai * k.h_fg / (rho_i * k.c_air) / (
         k.lewis ** (2 / 3) / h_v + r_st / (rho_i * k.c_air)
     )
-    q_transp_veg_air = ca.fmax(a_p * h_l * (csat_v - c_w), 0.0)
+    q_transp_veg_air = pos(a_p * h_l * (csat_v - c_w), W_FLUX)
 
     # ---- mass sources (SPEC §2.8)
     mv_humidifier = hum_lph * k.rho_water / 1000.0 / (3600.0 * vol)

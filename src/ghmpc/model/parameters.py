@@ -195,6 +195,9 @@ class Variant:
     humidifier_latent_cooling: bool = True
     #: C1-C3: smooth, NaN-free derivatives (|dT|, sqrt(0), g_car roots, LAI = 0).
     smooth_numerics: bool = True
+    #: C4: regime switches (Nusselt, Sherwood, VPD, day indicator) and clips as narrow smooth
+    #: blends, so that Newton-type solvers see continuous derivatives.
+    smooth_switches: bool = True
     #: C5: economic objective on biomass increments with a terminal reward.
     increment_objective: bool = True
     #: C8: tight plant integration (faithful: the reference's loose CVODES tolerances).
@@ -219,6 +222,7 @@ FAITHFUL = Variant(
     vis_in_energy_balance=False,
     humidifier_latent_cooling=False,
     smooth_numerics=False,
+    smooth_switches=False,
     increment_objective=False,
     tight_integration=False,
 )
@@ -237,6 +241,7 @@ CORRECTION_ITEMS: dict[str, str] = {
     "vis_in_energy_balance": "B8 VIS in energy balance",
     "humidifier_latent_cooling": "B9 humidifier latent cooling",
     "smooth_numerics": "C1-C3 smooth numerics",
+    "smooth_switches": "C4 smooth switches",
     "increment_objective": "C5 increment objective",
     "tight_integration": "C8 tight integration",
 }
