@@ -148,6 +148,114 @@ def simulate(
     typer.echo(f"wrote {out / 'trajectory.csv'}, {out / 'summary.json'}, {out / 'trajectory.png'}")
 
 
+def _settings_from_options(**opts: object):  # type: ignore[no-untyped-def]
+    from ghmpc.control.runner import RunSettings
+
+    scenario = opts.pop("scenario")
+    base: dict[str, object] = {}
+    if scenario is not None:
+        p = Path(str(scenario))
+        try:
+            base = json.loads(p.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise typer.BadParameter(f"scenario file {p}: {exc}") from None
+        if not isinstance(base, dict):
+            raise typer.BadParameter(f"scenario file {p}: expected a JSON object")
+    explicit = opts.pop("explicit")
+    for key, val in opts.items():
+        if scenario is None or key in explicit:  # command-line options override the file
+            base[key] = val
+    return RunSettings.from_dict(base)
+
+
+def _explicit(ctx: typer.Context) -> set[str]:
+    from click.core import ParameterSource
+
+    return {name for name in ctx.params
+            if ctx.get_parameter_source(name) == ParameterSource.COMMANDLINE}
+
+
+@app.command()
+def run(
+    ctx: typer.Context,
+    controller: Annotated[str, typer.Option(help="nempc | rule | none")] = "nempc",
+    days: Annotated[float, typer.Option(help="[days]")] = 1.0,
+    dt: Annotated[float, typer.Option(help="sampling time [s]")] = 120.0,
+    horizon: Annotated[int, typer.Option(help="MPC horizon [steps]")] = 30,
+    co2_cost: Annotated[bool, typer.Option("--co2-cost/--no-co2-cost",
+                                           help="social cost of CO2 in the objective")] = True,
+    solver: Annotated[str, typer.Option(help="ipopt | fatrop")] = "ipopt",
+    jit: Annotated[bool, typer.Option(help="compile the NLP with gcc (faster solves)")] = False,
+    weather: Annotated[Path | None, typer.Option(help="weather CSV")] = None,
+    place: Annotated[str | None, typer.Option(help="place name")] = None,
+    start: Annotated[str, typer.Option(help="start time, ISO (UTC)")] = "2024-10-11T00:00:00Z",
+    variant: Variant_ = "corrected",
+    offline: Annotated[bool, typer.Option(help="never go online")] = False,
+    out: Annotated[Path, typer.Option(help="output folder")] = Path("results/run"),
+    resume: Annotated[bool, typer.Option(help="continue a stopped run in --out")] = False,
+    scenario: Annotated[Path | None, typer.Option(help="scenario JSON (e.g. a run's scenario.json)")] = None,
+) -> None:
+    """Closed-loop run; writes trajectory.parquet, kpis.json, report.md and PNG plots."""
+    from tqdm import tqdm
+
+    from ghmpc.control.runner import run_scenario
+
+    try:
+        s = _settings_from_options(
+            controller=controller, days=days, dt=dt, horizon=horizon, co2_cost=co2_cost,
+            solver=solver, jit=jit, weather_file=str(weather) if weather else None, place=place,
+            start=start, variant=variant, offline=offline, scenario=scenario,
+            explicit=_explicit(ctx) | ({"weather_file"} if weather else set()),
+        )
+        with tqdm(total=s.n_steps, desc=f"{s.controller}", unit="step", disable=None) as bar:
+            res = run_scenario(s, out, resume=resume,
+                               progress=lambda done, total: bar.update(done - bar.n))
+    except GhmpcError as exc:
+        _fail(exc)
+        return
+    typer.echo(f"total {res.kpis['total']:.2f} EUR; report: {out / 'report.md'}")
+
+
+@app.command()
+def league(
+    days: Annotated[float, typer.Option(help="[days]")] = 1.0,
+    dt: Annotated[float, typer.Option(help="sampling time [s]")] = 120.0,
+    horizon: Annotated[int, typer.Option(help="MPC horizon [steps]")] = 30,
+    controllers: Annotated[str, typer.Option(help="comma-separated: none,rule,nempc,nempc-money")] = "none,rule,nempc,nempc-money",
+    variant: Variant_ = "corrected",
+    start: Annotated[str, typer.Option(help="start time, ISO (UTC)")] = "2024-10-11T00:00:00Z",
+    jit: Annotated[bool, typer.Option(help="compile the NLP with gcc")] = False,
+    offline: Annotated[bool, typer.Option(help="never go online")] = True,
+    out: Annotated[Path, typer.Option(help="output folder")] = Path("results/league"),
+) -> None:
+    """The same scenario through several controllers; writes DIR/<name>/ and DIR/league.md."""
+    from tqdm import tqdm
+
+    from ghmpc.control.kpi import league_table, to_markdown
+    from ghmpc.control.runner import RunSettings, run_scenario
+
+    runs = {}
+    try:
+        for name in [c.strip() for c in controllers.split(",") if c.strip()]:
+            ctrl, co2 = ("nempc", False) if name == "nempc-money" else (name, True)
+            s = RunSettings(controller=ctrl, days=days, dt=dt, horizon=horizon, co2_cost=co2,
+                            variant=variant, start=start, jit=jit, offline=offline)
+            with tqdm(total=s.n_steps, desc=name, unit="step", disable=None) as bar:
+                res = run_scenario(s, out / name,
+                                   progress=lambda done, total, b=bar: b.update(done - b.n))
+            runs[name] = res.kpis
+    except GhmpcError as exc:
+        _fail(exc)
+        return
+    table = to_markdown(league_table(runs))
+    (out / "league.md").write_text(
+        f"# Controller league\n\n{days:g} days from {start}, dt {dt:g} s, horizon {horizon}, "
+        f"variant {variant}\n\n{table}\n\nPer-run reports: "
+        + ", ".join(f"[{n}]({n}/report.md)" for n in runs) + "\n")
+    typer.echo(table)
+    typer.echo(f"report: {out / 'league.md'}")
+
+
 @app.callback()
 def _main(verbose: Annotated[bool, typer.Option("--verbose", "-v")] = False) -> None:
     logging.basicConfig(level=logging.INFO if verbose else logging.WARNING,

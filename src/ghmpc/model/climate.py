@@ -53,10 +53,12 @@ EPS_SQRT = 1e-12
 EPS_GR = 1e-6
 # Widths of the C4 blends (SPEC §7 C4): relative width of the regime switches in ln units,
 # and absolute widths of the clips
-W_REGIME = 0.02
-W_FLUX = 1.0  # W
-W_LAI = 0.01  # m2 m-2
-W_VPD = 0.01  # kPa
+# (wide enough that Newton-type solvers do not see kinks: a 1 W width on fluxes of 1e4-1e5 W
+# made IPOPT cycle at the onset of floor condensation)
+W_REGIME = 0.1
+W_FLUX = 200.0  # W
+W_LAI = 0.05  # m2 m-2
+W_VPD = 0.05  # kPa
 W_DAY = 10.0  # W (the reference's leaf-irradiance switch is in whole-house watts)
 
 

@@ -1,0 +1,543 @@
+"""Economic nonlinear MPC on the model's CasADi Function (SPEC §5, with the C5/C6 fixes).
+
+The optimal control problem over ``N`` intervals of ``dt``:
+
+* **Dynamics**: the same :meth:`GreenhouseModel.ode` Function, discretised by multiple shooting
+  with ``substeps`` fixed RK4 steps per interval (default), or by Radau collocation (degree 3,
+  one element per interval). The state is augmented with the previous input so that move
+  penalties and rate limits are stage-local.
+* **Objective** (``increment``, default): minus the lettuce revenue of each interval's biomass
+  increment, plus a terminal reward for the growth rate left at the horizon end over
+  ``terminal_tail_s``, plus energy cost at the time-varying price, plus (switchable) the social
+  cost of the emissions at the time-varying grid carbon intensity, plus small move penalties and
+  linear + quadratic penalties on the slacks of the soft limits (CO2, air temperature, RH).
+  ``faithful`` reproduces the reference's objective (SPEC §5.2): biomass *level* reward at the
+  start of each interval, no terminal term, move penalty ``1/(1000 dt)``.
+* **Decision variables are staged** ``[x_0, u_0, s_0, (collocation_0), x_1, ...,
+  x_N]`` and the constraints stage by stage, so the structure-exploiting solver fatrop can be
+  used (``solver="fatrop"``). ``solver="ipopt"`` (default) uses IPOPT with MUMPS. Neither has a
+  CPU-time cap; every return status is checked.
+* **Warm start** by shifting the previous primal and dual solution one stage. An unconverged
+  solve falls back to the shifted previous plan; it is counted and logged, never applied
+  silently.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+
+from ghmpc.control.base import Decision, Economics, Forecast, Limits
+from ghmpc.errors import ParameterError, SolverError, check_range
+from ghmpc.model.climate import T_K, saturation_vapour_density
+from ghmpc.model.model import N_D, N_U, N_X, GreenhouseModel
+
+log = logging.getLogger(__name__)
+
+# affine scaling of the states: x = X_OFF + X_SCALE * z
+X_OFF = np.array([T_K] * 7 + [0.0, 0.0, 0.0, 0.0])
+X_SCALE = np.array([10.0] * 7 + [0.01, 0.001, 10.0, 10.0])
+N_S = 4  # soft-limit slacks: co2 high, t_air low, t_air high, rh high
+SUCCESS = {"Solve_Succeeded", "Solved_To_Acceptable_Level", "Feasible_Point_Found"}
+RADAU3 = (0.155051025721682, 0.644948974278318, 1.0)
+
+Transcription = Literal["multiple_shooting", "collocation"]
+SolverName = Literal["ipopt", "fatrop", "sqp"]
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Settings of the economic MPC.
+
+    Parameters
+    ----------
+    horizon
+        Number of intervals N. [-], 1..500
+    dt
+        Interval length (= sampling time). [s]
+    substeps
+        RK4 steps per interval (multiple shooting).
+    transcription
+        ``multiple_shooting`` or ``collocation`` (Radau, degree 3).
+    solver
+        ``ipopt`` or ``fatrop``.
+    objective
+        ``increment`` (ghmpc, C5) or ``faithful`` (the reference's, SPEC §5.2).
+    terminal_tail_s
+        Duration over which the growth rate at the horizon end is rewarded; ``None`` = half
+        the horizon. [s]
+    move_penalty
+        Penalty on input changes. [EUR per %² per step]
+    rate_limit
+        Largest input change per step, or ``None``. [% per step]
+    slack_weights
+        Linear and quadratic penalty of soft-limit violations. [EUR per unit per hour], where
+        the units are 100 ppm, 1 K, 1 K and 10 %RH.
+    tol
+        Solver tolerance.
+    max_iter
+        Iteration limit of one solve.
+    jit
+        Compile the NLP functions with the system C compiler (faster solves, slower build).
+    """
+
+    horizon: int = 30
+    dt: float = 120.0
+    substeps: int = 1
+    transcription: Transcription = "collocation"
+    solver: SolverName = "ipopt"
+    objective: Literal["increment", "faithful"] = "increment"
+    terminal_tail_s: float | None = None
+    move_penalty: float = 1e-6
+    rate_limit: float | None = None
+    slack_weights: tuple[float, float] = (1.0, 1.0)
+    tol: float = 1e-6
+    max_iter: int = 150
+    jit: bool = False
+    hessian: Literal["exact", "limited-memory"] = "exact"
+    verbose: bool = False
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.horizon, int | np.integer) or not 1 <= self.horizon <= 500:
+            raise ParameterError("horizon", self.horizon, "a whole number of steps in [1, 500]")
+        check_range("dt", self.dt, 1, 3600, unit="s")
+        if not 1 <= int(self.substeps) <= 50:
+            raise ParameterError("substeps", self.substeps, "a whole number in [1, 50]")
+        if self.transcription not in ("multiple_shooting", "collocation"):
+            raise ParameterError("transcription", self.transcription,
+                                 "'multiple_shooting' or 'collocation'")
+        if self.solver not in ("ipopt", "fatrop", "sqp"):
+            raise ParameterError("solver", self.solver, "'ipopt', 'fatrop' or 'sqp'")
+        if self.hessian not in ("exact", "limited-memory"):
+            raise ParameterError("hessian", self.hessian, "'exact' or 'limited-memory'")
+        if self.objective not in ("increment", "faithful"):
+            raise ParameterError("objective", self.objective, "'increment' or 'faithful'")
+        if self.rate_limit is not None:
+            check_range("rate_limit", self.rate_limit, 0, 100, low_open=True, unit="%/step")
+        check_range("move_penalty", self.move_penalty, 0, 1.0)
+
+    @property
+    def tail_s(self) -> float:
+        return 0.5 * self.horizon * self.dt if self.terminal_tail_s is None else self.terminal_tail_s
+
+
+@dataclass
+class _Layout:
+    n: int
+    nz: int  # augmented state size per stage
+    nw_stage: int  # controls per stage (inputs + slacks + collocation)
+    n_coll: int
+
+    def z(self, k: int) -> slice:
+        start = k * (self.nz + self.nw_stage)
+        return slice(start, start + self.nz)
+
+    def w(self, k: int) -> slice:
+        start = k * (self.nz + self.nw_stage) + self.nz
+        return slice(start, start + self.nw_stage)
+
+    @property
+    def size(self) -> int:
+        return self.n * (self.nz + self.nw_stage) + self.nz
+
+
+@dataclass
+class EconomicMPC:
+    """Economic NMPC controller (implements :class:`ghmpc.control.base.Controller`)."""
+
+    model: GreenhouseModel
+    settings: MPCSettings = field(default_factory=MPCSettings)
+    economics: Economics = field(default_factory=Economics)
+    limits: Limits = field(default_factory=Limits)
+    u_min: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    u_max: tuple[float, float, float, float] = (100.0, 100.0, 100.0, 100.0)
+    name: str = "nempc"
+
+    def __post_init__(self) -> None:
+        for j in range(N_U):
+            check_range(f"u_min[{j}]", self.u_min[j], 0, 100, unit="%")
+            check_range(f"u_max[{j}]", self.u_max[j], self.u_min[j], 100, unit="%")
+        self.horizon = self.settings.horizon
+        t0 = time.perf_counter()
+        self._build()
+        self.build_time_s = time.perf_counter() - t0
+        self.stats: dict[str, int] = {"solves": 0, "failures": 0, "fallbacks": 0}
+        self._warm: dict[str, np.ndarray] | None = None
+        self._u_prev = np.zeros(N_U)
+
+    # ------------------------------------------------------------------ problem
+    def _stage_functions(self) -> tuple[ca.Function, ca.Function]:
+        """Discrete dynamics F(z, v, d) -> z_next (scaled) and growth rate G(z, d)."""
+        st = self.settings
+        m = self.model
+        z = ca.SX.sym("z", N_X)
+        v = ca.SX.sym("v", N_U)  # inputs / 100
+        d = ca.SX.sym("d", N_D)
+        off, sc = ca.DM(X_OFF), ca.DM(X_SCALE)
+
+        def f(zz: ca.SX) -> ca.SX:
+            return m.ode(off + sc * zz, 100 * v, d) / sc
+
+        h = st.dt / st.substeps
+        zk = z
+        for _ in range(st.substeps):
+            k1 = f(zk)
+            k2 = f(zk + h / 2 * k1)
+            k3 = f(zk + h / 2 * k2)
+            k4 = f(zk + h * k3)
+            zk = zk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        rk4 = ca.Function("rk4", [z, v, d], [zk])
+        xdot = m.ode(off + sc * z, ca.DM.zeros(N_U), d)
+        growth = ca.Function("growth", [z, d], [xdot[9] + xdot[10]])
+        return rk4, growth
+
+    def _guess_function(self) -> ca.Function:
+        """RK4 states at the collocation points and at the interval end, for first guesses."""
+        st, m = self.settings, self.model
+        z = ca.SX.sym("z", N_X)
+        v = ca.SX.sym("v", N_U)
+        d = ca.SX.sym("d", N_D)
+        off, sc = ca.DM(X_OFF), ca.DM(X_SCALE)
+
+        def f(zz: ca.SX) -> ca.SX:
+            return m.ode(off + sc * zz, 100 * v, d) / sc
+
+        def rk4(zz: ca.SX, h: float) -> ca.SX:
+            k1 = f(zz)
+            k2 = f(zz + h / 2 * k1)
+            k3 = f(zz + h / 2 * k2)
+            k4 = f(zz + h * k3)
+            return zz + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+        pts = [rk4(z, tau * st.dt) for tau in RADAU3]
+        return ca.Function("guess", [z, v, d], [ca.horzcat(*pts), pts[-1]])
+
+    def _limits_expr(self, z_next: ca.SX) -> ca.SX:
+        """Soft-limit violations of a (scaled) state, each ≤ its slack."""
+        x = ca.DM(X_OFF) + ca.DM(X_SCALE) * z_next
+        k = self.model.constants
+        ppm = x[8] * k.r_gas * x[1] / (k.m_co2 * k.p_atm) * 1e6
+        t_air = x[1] - T_K
+        rh = 100 * x[7] / saturation_vapour_density(x[1])
+        lim = self.limits
+        return ca.vertcat((ppm - lim.co2_max) / 100.0, lim.t_air_min - t_air,
+                          t_air - lim.t_air_max, (rh - lim.rh_max) / 10.0)
+
+    def _build(self) -> None:
+        st, eco, m = self.settings, self.economics, self.model
+        n = st.horizon
+        coll = st.transcription == "collocation"
+        n_coll = 3 * N_X if coll else 0
+        nz = N_X + N_U  # state + previous input (scaled /100)
+        nw = N_U + N_S + n_coll
+        lay = _Layout(n, nz, nw, n_coll)
+        self._layout = lay
+        rk4, growth = self._stage_functions()
+        self._guess_stage = self._guess_function()
+        w_l = eco.lettuce_price * m.surfaces.cultivated_fraction * m.geometry.floor_area / (  # type: ignore[union-attr]
+            m.lettuce.dry_ratio)
+        pw = np.array(m.actuators.unit_powers_over_eff) * 100.0  # W per unit of v
+        act_dt = st.dt if m.variant.actuator_dt_is_ts else 300.0
+        kwh_per_w = act_dt / 3.6e6
+        slack_lin, slack_quad = st.slack_weights
+        per_step_h = st.dt / 3600.0
+        faithful_obj = st.objective == "faithful"
+        r_move = (1.0 / (1000.0 * st.dt)) if faithful_obj else st.move_penalty
+        off, sc = ca.DM(X_OFF), ca.DM(X_SCALE)
+
+        # ---- one stage, written once (SX) and mapped over the horizon
+        zk = ca.SX.sym("z", nz)
+        wk = ca.SX.sym("w", nw)
+        z_next = ca.SX.sym("z_next", nz)
+        dk = ca.SX.sym("d", N_D)
+        price_k = ca.SX.sym("price")
+        ci_k = ca.SX.sym("ci")
+        xk, uprev = zk[:N_X], zk[N_X:]
+        vk = wk[:N_U]
+        sk = wk[N_U:N_U + N_S]
+        g, lbg, ubg, eq = [], [], [], []
+        if coll:
+            zc = ca.reshape(wk[N_U + N_S:], N_X, 3)
+            taus = (0.0,) + RADAU3  # Radau IIA, one element: Lagrange basis on (0, t1, t2, 1)
+            pts = [xk] + [zc[:, j] for j in range(3)]
+            for j in range(1, 4):
+                deriv = 0
+                for r in range(4):
+                    deriv = deriv + _lagrange_deriv(taus, r, taus[j]) * pts[r]
+                g.append(deriv - st.dt * m.ode(off + sc * pts[j], 100 * vk, dk) / sc)
+                lbg += [0.0] * N_X
+                ubg += [0.0] * N_X
+                eq += [True] * N_X
+            x_next = zc[:, 2]
+        else:
+            x_next = rk4(xk, vk, dk)
+        # shooting gap first (fatrop's structure detection wants it at the head of each stage)
+        g.insert(0, z_next - ca.vertcat(x_next, vk))
+        lbg[:0] = [0.0] * nz
+        ubg[:0] = [0.0] * nz
+        eq[:0] = [True] * nz
+        g.append(self._limits_expr(x_next) - sk)  # soft limits at the interval end
+        lbg += [-ca.inf] * N_S
+        ubg += [0.0] * N_S
+        eq += [False] * N_S
+        if st.rate_limit is not None:
+            g.append(vk - uprev)
+            lim = st.rate_limit / 100.0
+            lbg += [-lim] * N_U
+            ubg += [lim] * N_U
+            eq += [False] * N_U
+        power = ca.dot(ca.DM(pw), vk)
+        energy = price_k * power * kwh_per_w
+        if eco.co2_in_objective:
+            energy = energy + eco.social_cost_co2 * ci_k * power * kwh_per_w
+        b_k = X_SCALE[9] * (xk[9] + xk[10])
+        b_next = X_SCALE[9] * (x_next[9] + x_next[10])
+        revenue = w_l * b_k if faithful_obj else w_l * (b_next - b_k)  # SPEC §5.2 vs C5
+        move = r_move * 1e4 * ca.sumsqr(vk - uprev)
+        slack = per_step_h * (slack_lin * ca.sum1(sk) + slack_quad * ca.sumsqr(sk))
+        stage = ca.Function("stage", [zk, wk, z_next, dk, price_k, ci_k],
+                            [ca.vertcat(*g), -revenue + energy + move + slack])
+        ng_stage = stage.size1_out(0)
+
+        # ---- the horizon (MX), stage-wise variable and constraint order
+        blk = nz + nw
+        W = ca.MX.sym("w", lay.size)
+        p_z0 = ca.MX.sym("z0", nz)
+        p_d = ca.MX.sym("d", N_D, n + 1)
+        p_price = ca.MX.sym("price", 1, n)
+        p_ci = ca.MX.sym("ci", 1, n)
+        P = ca.vertcat(p_z0, ca.vec(p_d), p_price.T, p_ci.T)
+        Wm = ca.reshape(W[: n * blk], blk, n)
+        Z = Wm[:nz, :]
+        Wc = Wm[nz:, :]
+        zN = W[n * blk:]
+        Znext = ca.horzcat(Z[:, 1:], zN) if n > 1 else zN
+        Gm, Jm = stage.map(n)(Z, Wc, Znext, p_d[:, :n], p_price, p_ci)
+        J = ca.sum2(Jm)
+        if not faithful_obj:
+            J = J - w_l * st.tail_s * X_SCALE[9] * growth(zN[:N_X], p_d[:, n])
+        G = ca.vec(Gm)
+        lbg, ubg, eq = lbg * n, ubg * n, eq * n
+        self._ng_stage = ng_stage
+        self._eq = eq
+        self._lbg = np.array(lbg)
+        self._ubg = np.array(ubg)
+        self._ng = G.shape[0]
+        nlp = {"x": W, "p": P, "f": J, "g": G}
+        opts: dict[str, object] = {"print_time": False, "expand": True}
+        if st.jit:
+            opts.update({"jit": True, "compiler": "shell",
+                         "jit_options": {"flags": ["-O1"], "verbose": False}})
+        if st.solver == "ipopt":
+            opts["ipopt"] = {
+                "print_level": 5 if st.verbose else 0, "sb": "yes", "tol": st.tol, "max_iter": st.max_iter,
+                "acceptable_tol": 1e-4, "acceptable_iter": 5, "mu_strategy": "adaptive",
+                **_ipopt_warm_options(),
+                "nlp_scaling_method": "gradient-based", "linear_solver": "mumps",
+                "fixed_variable_treatment": "make_parameter",
+                "hessian_approximation": st.hessian,
+            }
+        elif st.solver == "sqp":
+            opts.update({"qpsol": "qrqp", "qpsol_options": {"print_iter": False,
+                                                           "print_header": False,
+                                                           "error_on_fail": False},
+                         "print_iteration": False, "print_header": False, "print_status": False,
+                         "max_iter": st.max_iter, "tol_pr": st.tol, "tol_du": 1e-4,
+                         "hessian_approximation": st.hessian, "error_on_fail": False})
+        else:
+            opts.update({"structure_detection": "auto", "equality": eq, "expand": True,
+                         "fatrop": {"print_level": 5 if st.verbose else 0, "tol": st.tol,
+                                    "max_iter": st.max_iter}})
+        plugin = {"sqp": "sqpmethod"}.get(st.solver, st.solver)
+        self.solver = ca.nlpsol("nempc", plugin, nlp, opts)
+        # bounds
+        lbw = np.full(lay.size, -np.inf)
+        ubw = np.full(lay.size, np.inf)
+        umin = np.array(self.u_min) / 100.0
+        umax = np.array(self.u_max) / 100.0
+        inactive = np.array(self.model.actuators.maxima) <= 0  # type: ignore[union-attr]
+        umax = np.where(inactive, 0.0, umax)
+        umin = np.where(inactive, 0.0, umin)
+        self._inactive = inactive
+        # states: temperatures within [-40, 80] °C, concentrations and biomass >= 0
+        x_lo = np.array([-40.0] * 7 + [0.0] * 4) / X_SCALE
+        x_hi = np.array([80.0] * 7 + [np.inf] * 4) / X_SCALE
+        for k in range(n + 1):
+            s = lay.z(k)
+            lbw[s] = np.r_[x_lo, np.zeros(N_U)]
+            ubw[s] = np.r_[x_hi, np.ones(N_U)]
+            if k < n:
+                ws = lay.w(k)
+                lo = np.r_[umin, np.zeros(N_S), np.full(n_coll, -np.inf)]
+                hi = np.r_[umax, np.full(N_S, np.inf), np.full(n_coll, np.inf)]
+                lbw[ws], ubw[ws] = lo, hi
+        self._lbw, self._ubw = lbw, ubw
+
+    # ------------------------------------------------------------------ controller protocol
+    def reset(self, x0: np.ndarray, u_prev: np.ndarray) -> None:
+        """Forget the warm start; the next solve starts from ``x0`` held and ``u_prev``."""
+        self._warm = None
+        self._u_prev = np.asarray(u_prev, float).copy()
+        self.stats = {"solves": 0, "failures": 0, "fallbacks": 0, "retries": 0}
+
+    def _initial_guess(self, z0: np.ndarray, D: np.ndarray) -> np.ndarray:
+        """A dynamically consistent first guess: the discrete model rolled out from ``z0`` with
+        the previous input held (collocation points filled by RK4 from the interval start)."""
+        lay = self._layout
+        w = np.zeros(lay.size)
+        v = np.clip(self._u_prev / 100.0, 0, 1)
+        x = z0[:N_X].copy()
+        for k in range(lay.n + 1):
+            w[lay.z(k)] = np.r_[x, v] if k > 0 else z0
+            if k < lay.n:
+                wk = np.zeros(lay.nw_stage)
+                wk[:N_U] = v
+                pts, x_next = self._guess_stage(x, v, D[k])
+                if lay.n_coll:
+                    wk[N_U + N_S:] = np.array(pts).ravel(order="F")
+                w[lay.w(k)] = wk
+                x = np.array(x_next).ravel()
+                if not np.all(np.isfinite(x)):  # keep the held state if the rollout blows up
+                    x = z0[:N_X].copy()
+        return w
+
+    def _shift(self, vec: np.ndarray, block: int, first: int) -> np.ndarray:
+        """Shift a stage-wise vector by one stage (``block`` entries per stage after
+        ``first``); the last stage is repeated."""
+        out = vec.copy()
+        out[first: -block] = vec[first + block:]
+        return out
+
+    def decide(self, k: int, x: np.ndarray, forecast: Forecast) -> Decision:
+        """Solve the OCP from state ``x`` with the forecast for the next N intervals."""
+        n = self.horizon
+        D = np.asarray(forecast.disturbances, float)
+        if D.shape[0] < n + 1:
+            raise ParameterError("forecast length", D.shape[0], f"at least N + 1 = {n + 1} rows")
+        z0 = np.r_[(np.asarray(x, float) - X_OFF) / X_SCALE, self._u_prev / 100.0]
+        p = np.r_[z0, D[: n + 1].T.ravel(order="F"), np.asarray(forecast.price[:n], float),
+                  np.asarray(forecast.carbon_intensity[:n], float)]
+        if not np.all(np.isfinite(p)):
+            return self._fallback(k, "NaN in forecast or state", 0.0, 0.0, 0)
+        lay = self._layout
+        lbw, ubw = self._lbw.copy(), self._ubw.copy()
+        lbw[lay.z(0)] = z0
+        ubw[lay.z(0)] = z0
+        args: dict[str, object] = {"p": p, "lbx": lbw, "ubx": ubw, "lbg": self._lbg,
+                                   "ubg": self._ubg}
+        if self._warm is None:
+            args["x0"] = self._initial_guess(z0, D)
+        else:
+            step = lay.nz + lay.nw_stage
+            w0 = self._shift(self._warm["x"], step, 0)
+            w0[lay.z(0)] = z0
+            args["x0"] = w0
+            if self.settings.solver != "ipopt" or _ipopt_warm_options().get("warm_start_init_point"):
+                args["lam_x0"] = self._shift(self._warm["lam_x"], step, 0)
+                args["lam_g0"] = self._shift(self._warm["lam_g"], self._ng_stage, 0)
+        t_wall, t_cpu = time.perf_counter(), time.process_time()
+        sol, status, iters, ok = self._solve(args)
+        self.stats["solves"] += 1
+        if not ok and self._warm is not None:
+            # a warm start can trap the interior point at a tiny barrier parameter:
+            # one retry from the cold initial guess before giving up
+            self.stats["retries"] = self.stats.get("retries", 0) + 1
+            cold = {key: val for key, val in args.items() if key not in ("lam_x0", "lam_g0")}
+            cold["x0"] = self._initial_guess(z0, D)
+            sol, status2, iters2, ok = self._solve(cold)
+            status = status2 if ok else f"{status}; cold retry: {status2}"
+            iters += iters2
+        wall, cpu = time.perf_counter() - t_wall, time.process_time() - t_cpu
+        if not ok or sol is None:
+            return self._fallback(k, status, wall, cpu, iters)
+        wopt = np.array(sol["x"]).ravel()
+        self._warm = {"x": wopt, "lam_x": np.array(sol["lam_x"]).ravel(),
+                      "lam_g": np.array(sol["lam_g"]).ravel()}
+        u = np.clip(wopt[lay.w(0)][:N_U] * 100.0, self.u_min, self.u_max)
+        u[self._inactive] = 0.0
+        self._u_prev = u.copy()
+        info = {"objective": float(sol["f"])}
+        return Decision(u=u, status=status, converged=True, solve_time_s=wall, cpu_time_s=cpu,
+                        iterations=iters, info=info)
+
+    def _solve(self, args: dict[str, object]) -> tuple[dict | None, str, int, bool]:
+        try:
+            sol = self.solver(**args)
+        except RuntimeError as exc:  # solver crashed (e.g. NaN in functions)
+            return None, f"solver error: {exc}", 0, False
+        st = self.solver.stats()
+        status = str(st.get("return_status", "unknown"))
+        iters = int(st.get("iter_count", 0))
+        ok = bool(st.get("success", False)) or status in SUCCESS
+        if ok and not np.all(np.isfinite(np.array(sol["x"]).ravel())):
+            ok, status = False, f"{status} (non-finite solution)"
+        return sol, status, iters, ok
+
+    def _fallback(self, k: int, status: str, wall: float, cpu: float, iters: int) -> Decision:
+        """Apply the shifted previous plan (its input for this step), or hold the last input."""
+        self.stats["failures"] += 1
+        self.stats["fallbacks"] += 1
+        lay = self._layout
+        if self._warm is not None:
+            plan = self._warm["x"]
+            u = np.clip(plan[lay.w(1)][:N_U] * 100.0, self.u_min, self.u_max)
+            step = lay.nz + lay.nw_stage
+            self._warm = {key: self._shift(val, step if key != "lam_g" else self._ng_stage, 0)
+                          for key, val in self._warm.items()}
+        else:
+            u = self._u_prev.copy()
+        u[self._inactive] = 0.0
+        log.warning("MPC step %d: solver status %r; applying the shifted previous plan", k, status)
+        self._u_prev = u.copy()
+        return Decision(u=u, status=status, converged=False, solve_time_s=wall, cpu_time_s=cpu,
+                        iterations=iters, fallback=True)
+
+    # ------------------------------------------------------------------ persistence (resume)
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Warm start and previous input, for checkpoints."""
+        out = {"u_prev": self._u_prev.copy()}
+        if self._warm is not None:
+            out.update({f"warm_{k}": v.copy() for k, v in self._warm.items()})
+        return out
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        self._u_prev = np.asarray(state["u_prev"], float).copy()
+        if "warm_x" in state:
+            self._warm = {k: np.asarray(state[f"warm_{k}"], float).copy()
+                          for k in ("x", "lam_x", "lam_g")}
+        else:
+            self._warm = None
+
+
+def _ipopt_warm_options() -> dict[str, object]:
+    import os
+
+    mode = os.environ.get("GHMPC_IPOPT_WARM", "primal")
+    if mode == "full":
+        return {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-8,
+                "warm_start_mult_bound_push": 1e-8, "warm_start_slack_bound_push": 1e-8}
+    return {"mu_init": float(os.environ.get("GHMPC_MU_INIT", "1e-3")), "bound_push": 1e-4,
+            "bound_frac": 1e-4}
+
+
+def _lagrange_deriv(taus: tuple[float, ...], r: int, t: float) -> float:
+    """Derivative at ``t`` of the r-th Lagrange basis polynomial on the nodes ``taus``."""
+    total = 0.0
+    for j, tj in enumerate(taus):
+        if j == r:
+            continue
+        term = 1.0 / (taus[r] - tj)
+        for m_, tm in enumerate(taus):
+            if m_ in (r, j):
+                continue
+            term *= (t - tm) / (taus[r] - tm)
+        total += term
+    return total
+
+
+__all__ = ["EconomicMPC", "MPCSettings", "SolverError"]

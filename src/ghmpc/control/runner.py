@@ -1,0 +1,280 @@
+"""One scenario end to end: model, weather, prices, carbon, controller, closed loop, KPIs,
+report. Used by ``ghmpc run``, ``ghmpc league``, the app and the experiments."""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import platform
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ghmpc import __version__
+from ghmpc.control.base import Economics, Limits
+from ghmpc.control.closed_loop import ClosedLoopResult, Series, run_closed_loop
+from ghmpc.errors import ParameterError, check_range
+from ghmpc.model import GreenhouseModel, make_geometry, variant_by_name
+from ghmpc.model.model import N_U
+from ghmpc.sim.openloop import initial_state
+from ghmpc.sim.scenario import WeatherInput, parse_start, prepare_weather
+
+log = logging.getLogger(__name__)
+
+CONTROLLERS = ("none", "rule", "nempc")
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """Everything that defines a closed-loop scenario (serialisable: the scenario file)."""
+
+    controller: str = "nempc"
+    days: float = 1.0
+    dt: float = 120.0
+    horizon: int = 30
+    start: str = "2024-10-11T00:00:00Z"
+    variant: str = "corrected"
+    co2_cost: bool = True
+    solver: str = "ipopt"
+    transcription: str = "multiple_shooting"
+    jit: bool = False
+    shape: str = "gable"
+    length: float = 25.0
+    width: float = 10.0
+    wall_height: float = 4.0
+    roof_tilt: float = 30.0
+    azimuth: float = 90.0
+    latitude: float | None = None
+    longitude: float | None = None
+    place: str | None = None
+    weather_file: str | None = None
+    offline: bool = False
+    seed_weight: float = 50.0
+    lettuce_price: float = 0.0054
+    social_cost_co2: float = 0.001
+    price_override: float | None = None
+    co2_max: float = 1200.0
+    t_air_min: float = 10.0
+    t_air_max: float = 30.0
+    rh_max: float = 90.0
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS:
+            raise ParameterError("controller", self.controller, f"one of {list(CONTROLLERS)}")
+        check_range("days", self.days, 0, 366, low_open=True, unit="days")
+        check_range("dt", self.dt, 10, 3600, unit="s")
+        if not isinstance(self.horizon, int) or self.horizon < 1:
+            raise ParameterError("horizon", self.horizon, "a whole number of steps >= 1")
+        if self.horizon * self.dt > 7 * 86400:
+            raise ParameterError("horizon", self.horizon, f"at most {int(7 * 86400 // self.dt)} steps of {self.dt:g} s (7 days)")
+        check_range("seed_weight", self.seed_weight, 0, 2000, low_open=True, unit="g/m²")
+
+    @property
+    def n_steps(self) -> int:
+        return max(1, int(round(self.days * 86400 / self.dt)))
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RunSettings:
+        """Build from a dict (a scenario file); unknown keys and wrong types are errors."""
+        known = {f.name: f for f in fields(cls)}
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            import difflib
+
+            hint = difflib.get_close_matches(unknown[0], list(known), n=1)
+            raise ParameterError("scenario key", unknown[0], f"one of {sorted(known)}",
+                                 f"did you mean {hint[0]!r}?" if hint else "")
+        clean: dict[str, Any] = {}
+        for key, val in data.items():
+            default = getattr(cls(), key)
+            if val is not None and default is not None and not isinstance(val, type(default)):
+                if isinstance(default, float) and isinstance(val, int) and not isinstance(val, bool):
+                    val = float(val)
+                else:
+                    raise ParameterError(f"scenario {key}", val, f"a {type(default).__name__}")
+            clean[key] = val
+        return cls(**clean)
+
+
+@dataclass
+class ScenarioRun:
+    settings: RunSettings
+    model: GreenhouseModel
+    weather: WeatherInput
+    result: ClosedLoopResult
+    kpis: dict[str, Any]
+    sources: dict[str, Any] = field(default_factory=dict)
+    build_s: float = 0.0
+
+
+def build_model(s: RunSettings) -> GreenhouseModel:
+    v = variant_by_name(s.variant)
+    geo = make_geometry(s.shape, length=s.length, width=s.width, wall_height=s.wall_height,
+                        roof_tilt=s.roof_tilt, azimuth=s.azimuth, faithful=not v.true_geometry)
+    return GreenhouseModel(geometry=geo, variant=v)
+
+
+def economic_series(s: RunSettings, weather: WeatherInput) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+    """Price [EUR/kWh] and carbon intensity [gCO2eq/kWh] on the weather grid, with sources."""
+    from ghmpc.data import sources as data_sources
+
+    times = weather.times
+    start, end = times[0], times[-1]
+    sources: dict[str, Any] = {}
+    ci_frame, ci_meta = data_sources.get_carbon_intensity(start, end, weather.location,
+                                                          offline=s.offline)
+    sources["carbon_intensity"] = ci_meta.to_dict()
+    if s.price_override is not None:
+        price = np.full(len(times), float(s.price_override))
+        sources["price"] = {"source": f"user override {s.price_override} EUR/kWh", "kind": "user"}
+    else:
+        pr_frame, pr_meta = data_sources.get_prices(start, end, weather.location, offline=s.offline)
+        price = _hold(pr_frame["price"], times)
+        sources["price"] = pr_meta.to_dict()
+    ci = _hold(ci_frame["carbon_intensity"], times)
+    return price, ci, sources
+
+
+def _hold(series: pd.Series, times: pd.DatetimeIndex) -> np.ndarray:
+    """Zero-order hold of an hourly series (value valid for [t, t + 1 h)) onto ``times``."""
+    s = series.sort_index()
+    idx = s.index.get_indexer(times, method="ffill")
+    idx = np.where(idx < 0, 0, idx)
+    return s.to_numpy(float)[idx]
+
+
+def make_controller(s: RunSettings, model: GreenhouseModel):  # type: ignore[no-untyped-def]
+    from ghmpc.control.rule import NoControl, RuleBasedController
+
+    if s.controller == "none":
+        return NoControl()
+    if s.controller == "rule":
+        return RuleBasedController(model, dt=s.dt)
+    from ghmpc.control.nempc import EconomicMPC, MPCSettings
+
+    ms = MPCSettings(horizon=s.horizon, dt=s.dt, solver=s.solver,  # type: ignore[arg-type]
+                     transcription=s.transcription,  # type: ignore[arg-type]
+                     objective="increment" if model.variant.increment_objective else "faithful",
+                     jit=s.jit)
+    return EconomicMPC(model, ms, economics=economics_of(s), limits=limits_of(s))
+
+
+def economics_of(s: RunSettings) -> Economics:
+    return Economics(lettuce_price=s.lettuce_price, social_cost_co2=s.social_cost_co2,
+                     co2_in_objective=s.co2_cost)
+
+
+def limits_of(s: RunSettings) -> Limits:
+    return Limits(co2_max=s.co2_max, t_air_min=s.t_air_min, t_air_max=s.t_air_max, rh_max=s.rh_max)
+
+
+def run_scenario(
+    s: RunSettings,
+    out: str | Path | None = None,
+    *,
+    resume: bool = False,
+    progress: Any = None,
+    chunk_steps: int = 360,
+) -> ScenarioRun:
+    """Run one scenario; with ``out`` write trajectory.parquet, kpis.json, report.md and PNGs."""
+    from ghmpc.control.kpi import compute_kpis
+
+    model = build_model(s)
+    n = s.n_steps
+    location = None
+    if s.latitude is not None and s.longitude is not None:
+        from ghmpc.data.location import Location
+
+        location = Location(s.latitude, s.longitude, 0.0, f"{s.latitude:g}, {s.longitude:g}")
+    weather = prepare_weather(model, parse_start(s.start), n + s.horizon + 1, s.dt,
+                              weather_file=s.weather_file, location=location, place=s.place,
+                              offline=s.offline)
+    price, ci, econ_sources = economic_series(s, weather)
+    series = Series(weather.times, weather.matrix(), price, ci)
+    t0 = time.perf_counter()
+    controller = make_controller(s, model)
+    build_s = time.perf_counter() - t0
+    x0 = initial_state(model, weather, np.zeros(N_U), s.dt, seed_fresh_weight=s.seed_weight)
+    result = run_closed_loop(model, controller, series, series, n, x0, s.dt, u0=np.zeros(N_U),
+                             out_dir=out, resume=resume, chunk_steps=chunk_steps,
+                             run_key=s.to_dict(), progress=progress)
+    frame = result.frame
+    cpu = frame["cpu_time_s"].to_numpy(float)[:n] if s.controller == "nempc" else None
+    kpis = compute_kpis(model, frame, s.dt, price[:n], ci[:n], economics_of(s), limits_of(s),
+                        solver_cpu_s=cpu, seed_dry_weight=model.x0(s.seed_weight)[9:11])
+    kpis["meta"] = {**kpis.get("meta", {}), "controller": s.controller,
+                    "build_s": build_s, "wall_s": result.wall_s, "resumed_from": result.resumed_from}
+    sources = {**weather.sources, **econ_sources}
+    run = ScenarioRun(s, model, weather, result, kpis, sources, build_s)
+    if out is not None:
+        write_outputs(run, Path(out))
+    return run
+
+
+def write_outputs(run: ScenarioRun, out: Path) -> None:
+    """trajectory.parquet, kpis.json, scenario.json, report.md and PNG plots."""
+    from ghmpc.control.kpi import kpi_table, to_markdown
+    from ghmpc.plots import plot_trajectory
+    from ghmpc.sim.simulator import TRAJECTORY_COLUMNS
+
+    out.mkdir(parents=True, exist_ok=True)
+    frame = run.result.frame
+    cols = list(TRAJECTORY_COLUMNS) + [c for c in frame.columns if c not in TRAJECTORY_COLUMNS]
+    frame[cols].to_parquet(out / "trajectory.parquet", index=False)
+    payload = {**run.kpis, "sources": run.sources, "settings": run.settings.to_dict()}
+    (out / "kpis.json").write_text(json.dumps(payload, indent=2, default=_json_default))
+    (out / "scenario.json").write_text(json.dumps(run.settings.to_dict(), indent=2))
+    plot_trajectory(frame, out / "trajectory.png",
+                    f"{run.settings.controller} — {run.weather.location.name} — {run.settings.variant}")
+    table = kpi_table(run.kpis)
+    s = run.settings
+    lines = [
+        f"# ghmpc run: {s.controller}",
+        "",
+        f"* command: `ghmpc run --scenario {out / 'scenario.json'}`",
+        f"* ghmpc {__version__}, Python {platform.python_version()}",
+        f"* {s.days:g} days from {s.start} at {s.dt:g} s ({s.n_steps} steps), horizon {s.horizon}",
+        f"* site: {run.weather.location.name} ({run.weather.location.latitude:g}, "
+        f"{run.weather.location.longitude:g}); variant `{s.variant}`",
+        f"* wall time {run.result.wall_s:.1f} s (controller build {run.build_s:.1f} s)",
+        "",
+        "## Economics (EUR)",
+        "",
+        to_markdown(table),
+        "",
+        "## Limits and solver",
+        "",
+        "```json",
+        json.dumps({"limits_hours": run.kpis.get("limits_hours"), "solver": run.kpis.get("solver")},
+                   indent=2, default=_json_default),
+        "```",
+        "",
+        "## Data sources",
+        "",
+    ]
+    for name, meta in run.sources.items():
+        src = meta.get("source") if isinstance(meta, dict) else meta
+        kind = meta.get("kind", "") if isinstance(meta, dict) else ""
+        lines.append(f"* {name}: {src} ({kind})")
+    for note in run.weather.notes:
+        lines.append(f"* note: {note}")
+    lines += ["", "![trajectory](trajectory.png)", ""]
+    (out / "report.md").write_text("\n".join(lines))
+
+
+def _json_default(o: object) -> object:
+    if isinstance(o, np.integer | np.floating):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, float) and math.isnan(o):
+        return None
+    return str(o)

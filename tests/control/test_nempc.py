@@ -1,0 +1,217 @@
+"""Economic NMPC: discretisation accuracy, economics, constraints, failures, resume."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ghmpc.control.base import Economics, Forecast
+from ghmpc.control.closed_loop import Series, run_closed_loop
+from ghmpc.control.nempc import X_OFF, X_SCALE, EconomicMPC, MPCSettings
+from ghmpc.model import GreenhouseModel
+from ghmpc.sim.openloop import initial_state
+from ghmpc.sim.scenario import DEFAULT_START, prepare_weather
+from ghmpc.sim.simulator import PlantSimulator
+
+DT = 300.0
+N = 8
+
+
+@pytest.fixture(scope="module")
+def model():
+    return GreenhouseModel()
+
+
+@pytest.fixture(scope="module")
+def weather(model):
+    return prepare_weather(model, DEFAULT_START, 400, DT)
+
+
+@pytest.fixture(scope="module")
+def x0(model, weather):
+    return initial_state(model, weather, np.zeros(4), DT)
+
+
+def _forecast(weather, k, n, price=0.0612, ci=200.0):
+    D = weather.matrix()
+    p = np.full(n + 1, price) if np.isscalar(price) else np.asarray(price)[k: k + n + 1]
+    return Forecast(D[k: k + n + 1], p, np.full(n + 1, ci))
+
+
+@pytest.mark.parametrize("transcription", ["multiple_shooting", "collocation"])
+def test_discretisation_error_against_cvodes(model, weather, x0, transcription):
+    """One hour of 120-s intervals with varying inputs: the MPC's discrete model (RK4 with one
+    step, or Radau-3 collocation) stays within 0.05 K and 1 % of CVODES (rtol 1e-9)."""
+    import casadi as ca
+
+    dt = 120.0
+    w = prepare_weather(model, DEFAULT_START, 40, dt)
+    D = w.matrix()
+    rng = np.random.default_rng(3)
+    U = rng.uniform(0, 100, (30, 4))
+    mpc = EconomicMPC(model, MPCSettings(horizon=2, dt=dt, transcription=transcription))
+    sim = PlantSimulator(model, dt, rtol=1e-9, atol=1e-9)
+    x_ref = sim.run(x0, U, D[:30])[-1]
+    # the discrete model: one-interval problems solved as root finding through the NLP's own
+    # dynamics (RK4 map, or the collocation equations)
+    x = x0.copy()
+    for k in range(30):
+        if transcription == "multiple_shooting":
+            rk4, _ = mpc._stage_functions()
+            z = (x - X_OFF) / X_SCALE
+            z = np.array(rk4(z, U[k] / 100, D[k])).ravel()
+        else:
+            z = _collocate(model, x, U[k], D[k], dt)
+        x = X_OFF + X_SCALE * z
+    assert np.max(np.abs(x[:7] - x_ref[:7])) < 0.05
+    np.testing.assert_allclose(x[7:], x_ref[7:], rtol=1e-2)
+    assert ca is not None
+
+
+def _collocate(model, x, u, d, dt):
+    import casadi as ca
+
+    from ghmpc.control.nempc import RADAU3, _lagrange_deriv
+
+    off, sc = ca.DM(X_OFF), ca.DM(X_SCALE)
+    z0 = (x - X_OFF) / X_SCALE
+    zc = ca.SX.sym("zc", 11, 3)
+    taus = (0.0,) + RADAU3
+    pts = [ca.DM(z0)] + [zc[:, j] for j in range(3)]
+    eqs = []
+    for j in range(1, 4):
+        der = sum(_lagrange_deriv(taus, r, taus[j]) * pts[r] for r in range(4))
+        eqs.append(der - dt * model.ode(off + sc * pts[j], u, d) / sc)
+    rf = ca.rootfinder("rf", "newton", ca.Function("g", [ca.vec(zc)], [ca.vertcat(*eqs)]))
+    sol = np.array(rf(np.tile(z0, 3))).ravel()
+    return sol[-11:]
+
+
+@pytest.fixture(scope="module")
+def mpc(model):
+    return EconomicMPC(model, MPCSettings(horizon=N, dt=DT))
+
+
+def test_first_solve_converges_and_respects_bounds(mpc, weather, x0):
+    mpc.reset(x0, np.zeros(4))
+    dec = mpc.decide(0, x0, _forecast(weather, 0, N))
+    assert dec.converged, dec.status
+    assert np.all(dec.u >= 0) and np.all(dec.u <= 100)
+    assert dec.iterations > 0 and dec.solve_time_s > 0
+
+
+def test_higher_price_means_less_heating(model, weather, x0):
+    """A cold night with an 18 °C lower air limit: with electricity 20x dearer the MPC heats
+    less (it prefers paying the soft-limit penalty)."""
+    from ghmpc.control.base import Limits
+
+    cold = weather.matrix().copy()
+    cold[:, 0] -= 12.0  # colder outside
+    cold[:, 1] -= 12.0
+    w = Forecast(cold[: N + 1], np.full(N + 1, 0.05), np.full(N + 1, 200.0))
+    heat = []
+    for price in (0.05, 1.0):
+        ctl = EconomicMPC(model, MPCSettings(horizon=N, dt=DT),
+                          economics=Economics(co2_in_objective=False),
+                          limits=Limits(t_air_min=18.0))
+        ctl.reset(x0, np.zeros(4))
+        dec = ctl.decide(0, x0, Forecast(w.disturbances, np.full(N + 1, price), w.carbon_intensity))
+        assert dec.converged, dec.status
+        heat.append(dec.u[1])
+    assert heat[0] > 5.0  # it does heat when electricity is cheap
+    assert heat[1] < heat[0]
+
+
+def test_co2_cost_reduces_emissions(model, weather, x0):
+    """Same scenario with and without the social cost of CO2: fewer emissions with it."""
+    from ghmpc.control.kpi import compute_kpis
+
+    D = weather.matrix()
+    n = 24  # 2 hours
+    series = Series(weather.times, D, np.full(len(D), 0.0612), np.full(len(D), 400.0))
+    emissions = {}
+    for co2 in (False, True):
+        eco = Economics(co2_in_objective=co2, social_cost_co2=0.005)
+        ctl = EconomicMPC(model, MPCSettings(horizon=N, dt=DT), economics=eco)
+        res = run_closed_loop(model, ctl, series, series, n, x0, DT)
+        k = compute_kpis(model, res.frame, DT, series.price[:n], series.carbon_intensity[:n], eco)
+        emissions[co2] = k["physical"]["emissions_total_kg"]
+    assert emissions[True] <= emissions[False] + 1e-9
+
+
+def test_forced_failure_is_counted_and_falls_back(model, weather, x0):
+    ctl = EconomicMPC(model, MPCSettings(horizon=N, dt=DT, max_iter=1))
+    ctl.reset(x0, np.zeros(4))
+    dec = ctl.decide(0, x0, _forecast(weather, 0, N))
+    assert not dec.converged and dec.fallback
+    assert ctl.stats["failures"] == 1
+    assert "Maximum_Iterations" in dec.status
+    np.testing.assert_array_equal(dec.u, np.zeros(4))  # no previous plan: hold the last input
+
+
+def test_nan_forecast_falls_back(mpc, weather, x0):
+    mpc.reset(x0, np.zeros(4))
+    fc = _forecast(weather, 0, N)
+    fc.disturbances = fc.disturbances.copy()
+    fc.disturbances[3, 0] = np.nan
+    dec = mpc.decide(0, x0, fc)
+    assert dec.fallback and not dec.converged
+    assert "NaN" in dec.status
+
+
+def test_inactive_actuator_stays_off(weather, x0):
+    from ghmpc.model import make_geometry, size_actuators
+
+    geo = make_geometry("gable")
+    m = GreenhouseModel(geometry=geo, actuators=size_actuators(geo).with_maxima(heater=0.0))
+    ctl = EconomicMPC(m, MPCSettings(horizon=N, dt=DT))
+    ctl.reset(x0, np.zeros(4))
+    dec = ctl.decide(0, x0, _forecast(weather, 0, N))
+    assert dec.u[1] == 0.0
+
+
+def test_resume_gives_identical_results(tmp_path, model, weather, x0):
+    D = weather.matrix()
+    series = Series(weather.times, D, np.full(len(D), 0.0612), np.full(len(D), 200.0))
+    n = 12
+    ref = run_closed_loop(model, EconomicMPC(model, MPCSettings(horizon=N, dt=DT)), series,
+                          series, n, x0, DT, out_dir=tmp_path / "a", chunk_steps=4)
+    # an interrupted run: stop after 8 steps, then resume in a new process-like controller
+    part = run_closed_loop(model, EconomicMPC(model, MPCSettings(horizon=N, dt=DT)), series,
+                           series, 8, x0, DT, out_dir=tmp_path / "b", chunk_steps=4,
+                           run_key={"n": n})
+    assert len(part.frame) == 9
+    import json
+
+    run_json = json.loads((tmp_path / "b" / "run.json").read_text())
+    assert run_json["n_steps"] == 8
+    res = run_closed_loop(model, EconomicMPC(model, MPCSettings(horizon=N, dt=DT)), series,
+                          series, n, x0, DT, out_dir=tmp_path / "b", chunk_steps=4,
+                          resume=True, run_key={"n": n})
+    assert res.resumed_from == 8
+    cols = ["t_air", "co2_ppm", "x_sdw", "x_nsdw", "u_fan", "u_heater", "u_humidifier", "u_co2"]
+    np.testing.assert_array_equal(res.frame[cols].to_numpy(), ref.frame[cols].to_numpy())
+
+
+def test_resume_refuses_other_settings(tmp_path, model, weather, x0):
+    from ghmpc.control.rule import NoControl
+    from ghmpc.errors import ParameterError
+
+    D = weather.matrix()
+    series = Series(weather.times, D, np.full(len(D), 0.0612), np.full(len(D), 200.0))
+    run_closed_loop(model, NoControl(), series, series, 4, x0, DT, out_dir=tmp_path,
+                    chunk_steps=2, run_key={"a": 1})
+    with pytest.raises(ParameterError, match="another run"):
+        run_closed_loop(model, NoControl(), series, series, 6, x0, DT, out_dir=tmp_path,
+                        chunk_steps=2, resume=True, run_key={"a": 2})
+
+
+def test_settings_are_validated():
+    from ghmpc.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="horizon"):
+        MPCSettings(horizon=0)
+    with pytest.raises(ParameterError, match="solver"):
+        MPCSettings(solver="cplex")  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match="dt"):
+        MPCSettings(dt=-1)
