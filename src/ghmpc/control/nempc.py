@@ -181,7 +181,7 @@ class EconomicMPC:
         off, sc = ca.DM(X_OFF), ca.DM(X_SCALE)
 
         def f(zz: ca.SX) -> ca.SX:
-            return m.ode(off + sc * zz, 100 * v, d) / sc
+            return m.ode_linear_inputs(off + sc * zz, 100 * v, d) / sc
 
         h = st.dt / st.substeps
         zk = z
@@ -192,7 +192,7 @@ class EconomicMPC:
             k4 = f(zk + h * k3)
             zk = zk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         rk4 = ca.Function("rk4", [z, v, d], [zk])
-        xdot = m.ode(off + sc * z, ca.DM.zeros(N_U), d)
+        xdot = m.ode_linear_inputs(off + sc * z, ca.DM.zeros(N_U), d)
         growth = ca.Function("growth", [z, d], [xdot[9] + xdot[10]])
         return rk4, growth
 
@@ -205,7 +205,7 @@ class EconomicMPC:
         off, sc = ca.DM(X_OFF), ca.DM(X_SCALE)
 
         def f(zz: ca.SX) -> ca.SX:
-            return m.ode(off + sc * zz, 100 * v, d) / sc
+            return m.ode_linear_inputs(off + sc * zz, 100 * v, d) / sc
 
         def rk4(zz: ca.SX, h: float) -> ca.SX:
             k1 = f(zz)
@@ -269,7 +269,7 @@ class EconomicMPC:
                 deriv = 0
                 for r in range(4):
                     deriv = deriv + _lagrange_deriv(taus, r, taus[j]) * pts[r]
-                g.append(deriv - st.dt * m.ode(off + sc * pts[j], 100 * vk, dk) / sc)
+                g.append(deriv - st.dt * m.ode_linear_inputs(off + sc * pts[j], 100 * vk, dk) / sc)
                 lbg += [0.0] * N_X
                 ubg += [0.0] * N_X
                 eq += [True] * N_X

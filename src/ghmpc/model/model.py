@@ -111,6 +111,19 @@ class GreenhouseModel:
                            ["x", "u", "d"], ["xdot"])
 
     @cached_property
+    def ode_linear_inputs(self) -> ca.Function:
+        """The same right-hand side with ``a = u/100 · a_max`` unclipped, for optimisers that
+        bound ``u`` to [0, 100] themselves: a clip has a kink exactly at the bound, where an
+        interior-point method's relaxed bounds let iterates sit, which stalls convergence."""
+        x = ca.SX.sym("x", N_X)
+        u = ca.SX.sym("u", N_U)
+        d = ca.SX.sym("d", N_D)
+        a = u / 100 * ca.DM(self.actuators.maxima)  # type: ignore[union-attr]
+        xdot, _ = greenhouse_rhs(x, a, d, self.context)
+        return ca.Function("greenhouse_ode_lin", [x, u, d], [ca.vertcat(*xdot)],
+                           ["x", "u", "d"], ["xdot"])
+
+    @cached_property
     def flux_names(self) -> tuple[str, ...]:
         return tuple(self._symbolic[4])
 

@@ -1,0 +1,108 @@
+"""MPC benchmark (issue 3 targets: N = 30, Ts = 120 s: median solve <= 10 ms, >= 99.5 %
+converged; N = 60 median <= 25 ms; 15 days in <= 2 min).
+
+Runs the closed loop on the offline default for ``--steps`` steps per configuration and writes
+per-step solve statistics and a breakdown (solver callbacks vs. IPOPT's own linear algebra)
+to benchmarks/results/mpc.json.
+
+Run: .venv/bin/python benchmarks/bench_mpc.py [--steps 240] [--configs coll30,ms30,coll60,coll30jit]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ghmpc.control.base import Forecast
+from ghmpc.control.nempc import EconomicMPC, MPCSettings
+from ghmpc.model import GreenhouseModel
+from ghmpc.sim.openloop import initial_state
+from ghmpc.sim.scenario import DEFAULT_START, prepare_weather
+from ghmpc.sim.simulator import PlantSimulator
+
+OUT = Path(__file__).parent / "results" / "mpc.json"
+CONFIGS = {
+    "coll30": dict(horizon=30, transcription="collocation"),
+    "ms30": dict(horizon=30, transcription="multiple_shooting"),
+    "coll60": dict(horizon=60, transcription="collocation"),
+    "coll30jit": dict(horizon=30, transcription="collocation", jit=True),
+    "fatrop30": dict(horizon=30, transcription="collocation", solver="fatrop"),
+}
+
+
+def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
+    cfg = CONFIGS[name]
+    model = GreenhouseModel()
+    n_h = int(cfg["horizon"])  # type: ignore[arg-type]
+    w = prepare_weather(model, DEFAULT_START, steps + n_h + 1, dt)
+    D = w.matrix()
+    x = initial_state(model, w, np.zeros(4), dt)
+    t0 = time.perf_counter()
+    mpc = EconomicMPC(model, MPCSettings(dt=dt, **cfg))  # type: ignore[arg-type]
+    build = time.perf_counter() - t0
+    sim = PlantSimulator(model, dt, rtol=1e-7, atol=1e-7)
+    mpc.reset(x, np.zeros(4))
+    solve, iters, conv, evals, plant = [], [], [], [], []
+    t_run = time.perf_counter()
+    for k in range(steps):
+        fc = Forecast(D[k: k + n_h + 1], np.full(n_h + 1, 0.0612), np.full(n_h + 1, 200.0))
+        dec = mpc.decide(k, x, fc)
+        st = mpc.solver.stats()
+        evals.append(sum(v for key, v in st.items() if key.startswith("t_wall_nlp")))
+        solve.append(dec.solve_time_s)
+        iters.append(dec.iterations)
+        conv.append(dec.converged)
+        t_p = time.perf_counter()
+        x = sim.step(x, dec.u, D[k])
+        plant.append(time.perf_counter() - t_p)
+    run = time.perf_counter() - t_run
+    solve_a = np.array(solve)
+    per_step = run / steps
+    return {
+        "config": cfg,
+        "steps": steps,
+        "build_s": build,
+        "solve_ms": {"median": 1e3 * float(np.median(solve_a)), "mean": 1e3 * float(solve_a.mean()),
+                     "p95": 1e3 * float(np.percentile(solve_a, 95)), "max": 1e3 * float(solve_a.max())},
+        "iterations": {"median": float(np.median(iters)), "mean": float(np.mean(iters)),
+                       "max": int(np.max(iters))},
+        "converged_share": float(np.mean(conv)),
+        "retries": int(mpc.stats.get("retries", 0)),
+        "breakdown_ms_per_step": {
+            "model_and_derivative_evaluations": 1e3 * float(np.mean(evals)),
+            "solver_internal": 1e3 * float(np.mean(solve_a) - np.mean(evals)),
+            "plant_cvodes": 1e3 * float(np.mean(plant)),
+            "python_overhead": 1e3 * float(per_step - np.mean(solve_a) - np.mean(plant)),
+        },
+        "projected_15_days_min": per_step * 10801 / 60.0,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--steps", type=int, default=240)
+    ap.add_argument("--configs", default="coll30,ms30,coll60")
+    args = ap.parse_args()
+    results = {}
+    for name in args.configs.split(","):
+        results[name] = bench(name.strip(), args.steps)
+        print(name, json.dumps(results[name], indent=1))
+    prev = json.loads(OUT.read_text()) if OUT.exists() else {}
+    prev.setdefault("runs", {}).update(results)
+    prev["machine"] = {"python": platform.python_version(), "cores": os.cpu_count()}
+    prev["targets"] = {"N30_median_ms": 10, "N30_converged": 0.995, "N60_median_ms": 25,
+                       "15_days_min": 2}
+    prev["reference_platform"] = {"collocation_N30_median_s": 0.48, "euler_N30_median_s": 0.154,
+                                  "15_days_min": 34, "source": "SPEC §9.2"}
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text(json.dumps(prev, indent=2))
+
+
+if __name__ == "__main__":
+    main()
