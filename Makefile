@@ -14,10 +14,10 @@ $(STAMP): pyproject.toml
 	@rm -f $(VENV)/.installed-*
 	@touch $(STAMP)
 
-## run: the main job on the embedded offline default
+## run: the main job on the embedded offline default: a 1-day controller league
 run: $(STAMP)
-	$(VENV)/bin/ghmpc simulate --days 1 --dt 120 --inputs 50,50,50,50 --out $(OUT)
-	@echo "report: $(OUT)/summary.json, $(OUT)/trajectory.png"
+	$(VENV)/bin/ghmpc league --days 1 --dt 120 --horizon 30 --controllers none,rule,nempc --out $(OUT)
+	@echo "report: $(OUT)/league.md (per controller: $(OUT)/<controller>/report.md)"
 
 ## test: the offline test suite
 test: $(STAMP)
@@ -28,6 +28,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_open_loop.py
+	$(PY) benchmarks/bench_mpc.py
 
 clean:
 	rm -rf $(VENV) results build *.egg-info

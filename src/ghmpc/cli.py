@@ -169,10 +169,9 @@ def _settings_from_options(**opts: object):  # type: ignore[no-untyped-def]
 
 
 def _explicit(ctx: typer.Context) -> set[str]:
-    from click.core import ParameterSource
-
+    # options given on the command line override a scenario file (defaults do not)
     return {name for name in ctx.params
-            if ctx.get_parameter_source(name) == ParameterSource.COMMANDLINE}
+            if getattr(ctx.get_parameter_source(name), "name", "") == "COMMANDLINE"}
 
 
 @app.command()
@@ -221,7 +220,7 @@ def league(
     days: Annotated[float, typer.Option(help="[days]")] = 1.0,
     dt: Annotated[float, typer.Option(help="sampling time [s]")] = 120.0,
     horizon: Annotated[int, typer.Option(help="MPC horizon [steps]")] = 30,
-    controllers: Annotated[str, typer.Option(help="comma-separated: none,rule,nempc,nempc-money")] = "none,rule,nempc,nempc-money",
+    controllers: Annotated[str, typer.Option(help="comma-separated: none,rule,nempc,nempc-money")] = "none,rule,nempc",
     variant: Variant_ = "corrected",
     start: Annotated[str, typer.Option(help="start time, ISO (UTC)")] = "2024-10-11T00:00:00Z",
     jit: Annotated[bool, typer.Option(help="compile the NLP with gcc")] = False,

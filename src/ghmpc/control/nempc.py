@@ -329,7 +329,9 @@ class EconomicMPC:
         self._ubg = np.array(ubg)
         self._ng = G.shape[0]
         nlp = {"x": W, "p": P, "f": J, "g": G}
-        opts: dict[str, object] = {"print_time": False, "expand": True}
+        # expanded to SX: the fastest interpreted evaluation; with jit the mapped MX problem is
+        # compiled instead (one stage body in C, not N copies)
+        opts: dict[str, object] = {"print_time": False, "expand": not st.jit}
         if st.jit:
             opts.update({"jit": True, "compiler": "shell",
                          "jit_options": {"flags": ["-O1"], "verbose": False}})

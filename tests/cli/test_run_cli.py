@@ -1,0 +1,85 @@
+"""`ghmpc run` and `ghmpc league`: contracted files, KPIs, scenario round trip, resume."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from ghmpc.cli import app
+from ghmpc.sim.simulator import TRAJECTORY_COLUMNS
+
+runner = CliRunner()
+SHORT = ["--days", "0.1", "--dt", "300", "--horizon", "6", "--offline"]
+
+
+@pytest.fixture(scope="module")
+def nempc_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    res = runner.invoke(app, ["run", "--controller", "nempc", *SHORT, "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    return out
+
+
+def test_run_writes_contracted_files(nempc_run):
+    frame = pd.read_parquet(nempc_run / "trajectory.parquet")
+    for col in (*TRAJECTORY_COLUMNS, "solve_time_s", "solver_status", "iterations"):
+        assert col in frame.columns, col
+    n = round(0.1 * 86400 / 300)
+    assert len(frame) == n + 1
+    assert frame["solver_status"].iloc[:-1].notna().all()
+    kpis = json.loads((nempc_run / "kpis.json").read_text())
+    rows = kpis["eur"]
+    assert kpis["total"] == pytest.approx(sum(v for k, v in rows.items() if k != "total"), rel=1e-9)
+    assert rows["lettuce_revenue"] > 0 and rows["seedlings"] < 0
+    assert kpis["solver"]["converged_share"] >= 0.9
+    report = (nempc_run / "report.md").read_text()
+    assert "Lettuce profit" in report and "Data sources" in report
+    assert "offline default" in report
+    assert (nempc_run / "trajectory.png").exists()
+
+
+def test_scenario_file_reproduces_the_run(nempc_run, tmp_path):
+    scenario = nempc_run / "scenario.json"
+    res = runner.invoke(app, ["run", "--scenario", str(scenario), "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    a = pd.read_parquet(nempc_run / "trajectory.parquet")
+    b = pd.read_parquet(tmp_path / "trajectory.parquet")
+    cols = ["t_air", "co2_ppm", "rh", "x_sdw", "u_fan", "u_heater", "u_humidifier", "u_co2"]
+    pd.testing.assert_frame_equal(a[cols], b[cols])
+
+
+def test_bad_scenario_file(tmp_path):
+    bad = tmp_path / "s.json"
+    bad.write_text(json.dumps({"controler": "nempc"}))
+    res = runner.invoke(app, ["run", "--scenario", str(bad), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2
+    assert "controler" in res.output and "controller" in res.output
+    bad.write_text(json.dumps({"days": "one"}))
+    res = runner.invoke(app, ["run", "--scenario", str(bad), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2 and "days" in res.output
+    bad.write_bytes(b"\xff\xfe{")
+    res = runner.invoke(app, ["run", "--scenario", str(bad), "--out", str(tmp_path / "o")])
+    assert res.exit_code != 0
+
+
+def test_resume_cli_continues(tmp_path):
+    args = ["run", "--controller", "rule", *SHORT, "--out", str(tmp_path)]
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    first = pd.read_parquet(tmp_path / "trajectory.parquet")
+    res = runner.invoke(app, [*args, "--resume"])  # finished run: resume is a no-op re-read
+    assert res.exit_code == 0, res.output
+    again = pd.read_parquet(tmp_path / "trajectory.parquet")
+    pd.testing.assert_frame_equal(first[["t_air", "u_heater"]], again[["t_air", "u_heater"]])
+
+
+def test_league_table(tmp_path):
+    res = runner.invoke(app, ["league", "--days", "0.05", "--dt", "300", "--horizon", "4",
+                              "--controllers", "none,rule", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    text = (tmp_path / "league.md").read_text()
+    assert "none" in text and "rule" in text and "Total" in text
+    assert (tmp_path / "none" / "kpis.json").exists()
