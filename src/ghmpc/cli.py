@@ -29,6 +29,23 @@ try:  # the data sources need the optional 'data' extra
 except ImportError:  # pragma: no cover - depends on the installed extras
     pass
 
+try:  # experiments and sweeps (ghmpc.experiments)
+    from ghmpc.experiments import cli as _exp_cli
+
+    app.add_typer(_exp_cli.reproduce_app, name="reproduce",
+                  help="Reproduce the paper's experiments and the ablation of the corrections.")
+    app.command("sweep")(_exp_cli.sweep_command)
+except ImportError:  # pragma: no cover - module or the 'sweep' extra missing
+    pass
+
+try:  # the Streamlit app (ghmpc.app)
+    from ghmpc.app import cli as _app_cli
+
+    app.command("app", context_settings={"allow_extra_args": True,
+                                         "ignore_unknown_options": True})(_app_cli.app_command)
+except ImportError:  # pragma: no cover - module or the 'app' extra missing
+    pass
+
 
 def _fail(exc: Exception) -> None:
     typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
