@@ -102,6 +102,8 @@ class MPCSettings:
     jit: bool = False
     hessian: Literal["exact", "limited-memory"] = "exact"
     verbose: bool = False
+    #: Extra options passed to the solver plugin (e.g. ``{"mu_oracle": "probing"}`` for IPOPT).
+    solver_options: dict[str, object] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not isinstance(self.horizon, int | np.integer) or not 1 <= self.horizon <= 500:
@@ -344,6 +346,7 @@ class EconomicMPC:
                 "nlp_scaling_method": "gradient-based", "linear_solver": "mumps",
                 "fixed_variable_treatment": "make_parameter",
                 "hessian_approximation": st.hessian,
+                **st.solver_options,
             }
         elif st.solver == "sqp":
             opts.update({"qpsol": "qrqp", "qpsol_options": {"print_iter": False,
