@@ -215,3 +215,18 @@ def test_settings_are_validated():
         MPCSettings(solver="cplex")  # type: ignore[arg-type]
     with pytest.raises(ParameterError, match="dt"):
         MPCSettings(dt=-1)
+
+
+def test_shooting_and_collocation_agree(model, weather, x0):
+    """Both transcriptions of the same OCP: optimal costs within 2 % (plus 0.01 EUR) and the
+    first inputs within 5 percentage points, from the same state and forecast."""
+    res = {}
+    for tr in ("multiple_shooting", "collocation"):
+        ctl = EconomicMPC(model, MPCSettings(horizon=N, dt=DT, transcription=tr))
+        ctl.reset(x0, np.zeros(4))
+        dec = ctl.decide(0, x0, _forecast(weather, 60, N))  # daytime forecast
+        assert dec.converged, (tr, dec.status)
+        res[tr] = dec
+    a, b = res["multiple_shooting"], res["collocation"]
+    assert abs(a.info["objective"] - b.info["objective"]) <= 0.02 * abs(b.info["objective"]) + 0.01
+    np.testing.assert_allclose(a.u, b.u, atol=5.0)
