@@ -30,5 +30,9 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_open_loop.py
 	$(PY) benchmarks/bench_mpc.py
 
+## app: the educational web app (Streamlit), headless on http://localhost:8501
+app: $(STAMP)
+	$(VENV)/bin/ghmpc app
+
 clean:
 	rm -rf $(VENV) results build *.egg-info

@@ -1,0 +1,322 @@
+"""Plotly figures of the app: the house in 3-D with a compass, the location's data series and
+the results of a run. Pure functions: data in, :class:`plotly.graph_objects.Figure` out."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+import plotly.graph_objects as go
+from plotly.subplots import make_subplots
+
+from ghmpc.control.base import Limits
+from ghmpc.model.actuators import ACTUATOR_LABELS, ACTUATOR_NAMES, ActuatorSet
+from ghmpc.model.geometry import Geometry
+
+_COLOURS = {"fan": "#1f77b4", "heater": "#d62728", "humidifier": "#17becf", "co2": "#7f7f7f",
+            "solver": "#9467bd"}
+_LIMIT_STYLE = {"dash": "dash", "color": "#b22222", "width": 1}
+
+
+# ---------------------------------------------------------------------------- the house
+def cross_section(geo: Geometry, n_facets: int = 8) -> list[tuple[float, float]]:
+    """Outline of the house across its length as (t, z) points [m], counter-clockwise from
+    the floor's right corner; t runs towards the right side wall (``azimuth + 90°``)."""
+    w, h = geo.width / 2.0, geo.wall_height
+    if geo.shape == "gable":
+        return [(-w, 0.0), (w, 0.0), (w, h), (0.0, geo.ridge_height), (-w, h)]
+    if geo.shape == "lean_to":  # low wall on the right, high wall on the left
+        return [(-w, 0.0), (w, 0.0), (w, h), (-w, geo.ridge_height)]
+    if geo.shape == "tunnel":
+        arch = [(w * math.cos(k * math.pi / n_facets), h + w * math.sin(k * math.pi / n_facets))
+                for k in range(n_facets + 1)]
+        return [(-w, 0.0), (w, 0.0), *arch]
+    return [(-w, 0.0), (w, 0.0), (w, h), (-w, h)]
+
+
+def _to_world(s: float, t: float, azimuth: float) -> tuple[float, float]:
+    """Along-length ``s`` (towards the front end, which faces ``azimuth``) and across ``t``
+    (towards ``azimuth + 90°``) -> (east, north)."""
+    a = math.radians(azimuth)
+    return (s * math.sin(a) + t * math.cos(a), s * math.cos(a) - t * math.sin(a))
+
+
+def house_figure(geo: Geometry) -> go.Figure:
+    """The greenhouse in 3-D (east = x, north = y, up = z) with N/E/S/W arrows on the ground."""
+    pts = cross_section(geo)
+    n = len(pts)
+    half = geo.length / 2.0
+    xs, ys, zs = [], [], []
+    for s in (-half, half):  # back ring, then front ring
+        for t, z in pts:
+            e, no = _to_world(s, t, geo.azimuth)
+            xs.append(e)
+            ys.append(no)
+            zs.append(z)
+    tri_i, tri_j, tri_k = [], [], []
+    for ring in (0, n):  # end walls: fans over the convex outline
+        for q in range(1, n - 1):
+            tri_i.append(ring)
+            tri_j.append(ring + q)
+            tri_k.append(ring + q + 1)
+    for q in range(1, n):  # sides and roof, skipping the floor edge (0 -> 1 is q = 0)
+        a, b = q, (q + 1) % n
+        tri_i += [a, a]
+        tri_j += [b, n + b]
+        tri_k += [n + b, n + a]
+    fig = go.Figure()
+    fig.add_trace(go.Mesh3d(x=xs, y=ys, z=zs, i=tri_i, j=tri_j, k=tri_k, color="#7fc8a9",
+                            opacity=0.45, flatshading=True, name="cover", hoverinfo="skip"))
+    # edges
+    ex, ey, ez = [], [], []
+    for ring in (0, n):
+        for q in range(n + 1):
+            p = ring + (q % n)
+            ex.append(xs[p])
+            ey.append(ys[p])
+            ez.append(zs[p])
+        ex.append(None)
+        ey.append(None)
+        ez.append(None)
+    for q in range(n):
+        ex += [xs[q], xs[n + q], None]
+        ey += [ys[q], ys[n + q], None]
+        ez += [zs[q], zs[n + q], None]
+    fig.add_trace(go.Scatter3d(x=ex, y=ey, z=ez, mode="lines", line={"color": "#2d6a4f", "width": 4},
+                               name="edges", hoverinfo="skip"))
+    # front end marker: the gable end that faces the azimuth
+    fe, fn = _to_world(half, 0.0, geo.azimuth)
+    fig.add_trace(go.Scatter3d(x=[fe], y=[fn], z=[geo.wall_height / 2], mode="text",
+                               text=["front"], textfont={"color": "#2d6a4f"}, name="front",
+                               hoverinfo="skip"))
+    # compass
+    r = 0.75 * max(geo.length, geo.width) + 2.0
+    arrows = {"N": (0.0, 1.0), "E": (1.0, 0.0), "S": (0.0, -1.0), "W": (-1.0, 0.0)}
+    for label, (dx, dy) in arrows.items():
+        colour = "#c1121f" if label == "N" else "#333333"
+        fig.add_trace(go.Scatter3d(x=[0, dx * r], y=[0, dy * r], z=[0, 0], mode="lines",
+                                   line={"color": colour, "width": 5}, showlegend=False,
+                                   hoverinfo="skip"))
+        fig.add_trace(go.Cone(x=[dx * r], y=[dy * r], z=[0], u=[dx], v=[dy], w=[0],
+                              sizemode="absolute", sizeref=0.08 * r, anchor="tip",
+                              colorscale=[[0, colour], [1, colour]], showscale=False,
+                              hoverinfo="skip"))
+        fig.add_trace(go.Scatter3d(x=[dx * r * 1.12], y=[dy * r * 1.12], z=[0], mode="text",
+                                   text=[label], textfont={"size": 16, "color": colour},
+                                   showlegend=False, hoverinfo="skip"))
+    span = r * 1.2
+    fig.update_layout(
+        scene={"xaxis": {"title": "east [m]", "range": [-span, span]},
+               "yaxis": {"title": "north [m]", "range": [-span, span]},
+               "zaxis": {"title": "up [m]", "range": [0, max(geo.ridge_height * 1.3, 1.0)]},
+               "aspectmode": "manual",
+               "aspectratio": {"x": 1, "y": 1, "z": max(geo.ridge_height * 1.3, 1.0) / (2 * span)},
+               "camera": {"eye": {"x": 1.2, "y": -1.6, "z": 0.9}}},
+        showlegend=False, margin={"l": 0, "r": 0, "t": 30, "b": 0}, height=480,
+        title=f"{geo.shape.replace('_', '-')} greenhouse, front end facing {geo.azimuth:g}°",
+    )
+    return fig
+
+
+# ---------------------------------------------------------------------------- location
+def weather_figure(weather: pd.DataFrame) -> go.Figure:
+    """Outdoor temperature, RH, wind and sunlight (GHI, DNI, DHI) of a weather frame."""
+    fig = make_subplots(rows=3, cols=1, shared_xaxes=True, vertical_spacing=0.06,
+                        specs=[[{"secondary_y": True}], [{}], [{}]],
+                        subplot_titles=("temperature and humidity", "wind", "sunlight"))
+    t = weather.index
+    fig.add_trace(go.Scatter(x=t, y=weather["temp_air"], name="air temperature [°C]"), 1, 1)
+    fig.add_trace(go.Scatter(x=t, y=weather["relative_humidity"], name="RH [%]",
+                             line={"dash": "dot"}), 1, 1, secondary_y=True)
+    fig.add_trace(go.Scatter(x=t, y=weather["wind_speed"], name="wind [m/s]"), 2, 1)
+    for col in ("ghi", "dni", "dhi"):
+        if col in weather:
+            fig.add_trace(go.Scatter(x=t, y=weather[col], name=f"{col.upper()} [W/m²]"), 3, 1)
+    fig.update_yaxes(title_text="°C", row=1, col=1)
+    fig.update_yaxes(title_text="%", row=1, col=1, secondary_y=True)
+    fig.update_yaxes(title_text="m/s", row=2, col=1)
+    fig.update_yaxes(title_text="W/m²", row=3, col=1)
+    fig.update_layout(height=620, margin={"t": 40, "b": 20}, legend={"orientation": "h"})
+    return fig
+
+
+def irradiance_figure(direct: pd.DataFrame, diffuse: pd.DataFrame) -> go.Figure:
+    """Total (direct + diffuse) plane-of-array irradiance per cover surface. [W/m²]"""
+    fig = go.Figure()
+    for name in direct.columns:
+        fig.add_trace(go.Scatter(x=direct.index, y=direct[name] + diffuse[name], name=name))
+    fig.update_layout(height=380, yaxis_title="W/m² on the surface",
+                      title="sunlight on each surface (direct + diffuse)",
+                      margin={"t": 40, "b": 20}, legend={"orientation": "h"})
+    return fig
+
+
+def economics_figure(times: pd.DatetimeIndex, price: np.ndarray,
+                     carbon_intensity: np.ndarray) -> go.Figure:
+    """Electricity price [EUR/kWh] and grid carbon intensity [gCO2eq/kWh]."""
+    fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.1,
+                        subplot_titles=("electricity price", "grid carbon intensity"))
+    fig.add_trace(go.Scatter(x=times, y=price, name="price [EUR/kWh]", line={"shape": "hv"}), 1, 1)
+    fig.add_trace(go.Scatter(x=times, y=carbon_intensity, name="carbon intensity [g/kWh]",
+                             line={"shape": "hv", "color": "#6c757d"}), 2, 1)
+    fig.update_yaxes(title_text="EUR/kWh", row=1, col=1)
+    fig.update_yaxes(title_text="gCO2eq/kWh", row=2, col=1)
+    fig.update_layout(height=420, margin={"t": 40, "b": 20}, showlegend=False)
+    return fig
+
+
+# ---------------------------------------------------------------------------- results
+def fresh_weight(frame: pd.DataFrame, dry_ratio: float) -> pd.Series:
+    """Fresh weight from the two dry weights. [g m⁻²]"""
+    return (frame["x_sdw"] + frame["x_nsdw"]) / dry_ratio
+
+
+def growth_figure(frame: pd.DataFrame, dry_ratio: float) -> go.Figure:
+    """Structural and non-structural dry weight and the fresh weight. [g m⁻²]"""
+    fig = make_subplots(rows=1, cols=2, subplot_titles=("dry weight", "fresh weight"))
+    fig.add_trace(go.Scatter(x=frame["time"], y=frame["x_sdw"], name="SDW (structural)"), 1, 1)
+    fig.add_trace(go.Scatter(x=frame["time"], y=frame["x_nsdw"], name="NSDW (non-structural)"),
+                  1, 1)
+    fig.add_trace(go.Scatter(x=frame["time"], y=fresh_weight(frame, dry_ratio),
+                             name="fresh weight", line={"color": "#2a9d8f"}), 1, 2)
+    fig.update_yaxes(title_text="g/m²")
+    fig.update_layout(height=340, margin={"t": 40, "b": 20}, legend={"orientation": "h"})
+    return fig
+
+
+def climate_figure(frame: pd.DataFrame, limits: Limits) -> go.Figure:
+    """Temperatures, CO2 and RH with the soft limits as dashed lines."""
+    fig = make_subplots(rows=3, cols=1, shared_xaxes=True, vertical_spacing=0.06,
+                        subplot_titles=("temperatures", "CO2", "relative humidity"))
+    t = frame["time"]
+    for col, label in (("t_air", "air"), ("t_veg", "canopy"), ("t_cover", "cover"),
+                       ("d_t_out", "outside")):
+        if col in frame:
+            fig.add_trace(go.Scatter(x=t, y=frame[col], name=f"{label} [°C]"), 1, 1)
+    fig.add_trace(go.Scatter(x=t, y=frame["co2_ppm"], name="CO2 [ppm]"), 2, 1)
+    fig.add_trace(go.Scatter(x=t, y=frame["rh"], name="RH [%]"), 3, 1)
+    for y, row, text in ((limits.t_air_min, 1, "T min"), (limits.t_air_max, 1, "T max"),
+                         (limits.co2_max, 2, "CO2 max"), (limits.rh_max, 3, "RH max")):
+        fig.add_hline(y=y, row=row, col=1, line=_LIMIT_STYLE, annotation_text=text,
+                      annotation_position="top left")
+    fig.update_yaxes(title_text="°C", row=1, col=1)
+    fig.update_yaxes(title_text="ppm", row=2, col=1)
+    fig.update_yaxes(title_text="%", row=3, col=1)
+    fig.update_layout(height=640, margin={"t": 40, "b": 20}, legend={"orientation": "h"})
+    return fig
+
+
+def actuation_figure(frame: pd.DataFrame) -> go.Figure:
+    """The four input signals. [%]"""
+    fig = go.Figure()
+    for name in ACTUATOR_NAMES:
+        fig.add_trace(go.Scatter(x=frame["time"], y=frame[f"u_{name}"], name=ACTUATOR_LABELS[name],
+                                 line={"shape": "hv", "color": _COLOURS[name]}))
+    fig.update_layout(height=340, yaxis_title="% of maximum", yaxis_range=[-3, 103],
+                      title="actuation", margin={"t": 40, "b": 20}, legend={"orientation": "h"})
+    return fig
+
+
+def energy_series(frame: pd.DataFrame, actuators: ActuatorSet, dt: float) -> pd.DataFrame:
+    """Cumulative electric energy [kWh] and emissions [kg CO2e] per actuator over time
+    (``clip(u) · P_max / 100`` held over each interval, emissions at the frame's carbon
+    intensity)."""
+    per_pct = np.asarray(actuators.unit_powers_over_eff, dtype=float)
+    u = frame[[f"u_{a}" for a in ACTUATOR_NAMES]].to_numpy(float)
+    u = np.nan_to_num(np.clip(u, 0.0, 100.0))
+    kwh = u * per_pct * dt / 3.6e6  # per interval (the last row has no interval: 0)
+    ci = np.nan_to_num(frame["carbon_intensity"].to_numpy(float)) if "carbon_intensity" in frame \
+        else np.zeros(len(frame))
+    kg = kwh * ci[:, None] / 1000.0
+    # row k holds the total up to the start of interval k
+    cum_kwh = np.vstack([np.zeros((1, kwh.shape[1])), np.cumsum(kwh, axis=0)[:-1]])
+    cum_kg = np.vstack([np.zeros((1, kg.shape[1])), np.cumsum(kg, axis=0)[:-1]])
+    out = pd.DataFrame({"time": frame["time"]})
+    for j, name in enumerate(ACTUATOR_NAMES):
+        out[f"energy_{name}_kwh"] = cum_kwh[:, j]
+        out[f"emissions_{name}_kg"] = cum_kg[:, j]
+    return out
+
+
+def energy_figure(frame: pd.DataFrame, actuators: ActuatorSet, dt: float,
+                  physical: Mapping[str, float]) -> go.Figure:
+    """Cumulative energy per actuator over time, and energy and emissions per load (with the
+    solver) as bars from the KPIs."""
+    es = energy_series(frame, actuators, dt)
+    fig = make_subplots(rows=1, cols=2, column_widths=[0.6, 0.4],
+                        specs=[[{}, {"secondary_y": True}]],
+                        subplot_titles=("cumulative energy", "energy and emissions per load"))
+    for name in ACTUATOR_NAMES:
+        fig.add_trace(go.Scatter(x=es["time"], y=es[f"energy_{name}_kwh"], stackgroup="e",
+                                 name=ACTUATOR_LABELS[name], line={"color": _COLOURS[name]}), 1, 1)
+    loads = [*ACTUATOR_NAMES, "solver"]
+    labels = [ACTUATOR_LABELS.get(n, "Solver") for n in loads]
+    fig.add_trace(go.Bar(x=labels, y=[physical.get(f"energy_{n}_kwh", 0.0) for n in loads],
+                         name="energy [kWh]", marker_color="#e9c46a", offsetgroup=0), 1, 2)
+    fig.add_trace(go.Bar(x=labels, y=[physical.get(f"emissions_{n}_kg", 0.0) for n in loads],
+                         name="emissions [kg CO2e]", marker_color="#6c757d", offsetgroup=1),
+                  1, 2, secondary_y=True)
+    fig.update_yaxes(title_text="kWh", row=1, col=1)
+    fig.update_yaxes(title_text="kWh", row=1, col=2)
+    fig.update_yaxes(title_text="kg CO2e", row=1, col=2, secondary_y=True)
+    fig.update_layout(height=380, margin={"t": 40, "b": 20}, legend={"orientation": "h"},
+                      barmode="group")
+    return fig
+
+
+def solver_figure(frame: pd.DataFrame) -> go.Figure:
+    """Wall time and iterations of each decision."""
+    fig = make_subplots(specs=[[{"secondary_y": True}]])
+    rows = frame.iloc[:-1]
+    fig.add_trace(go.Scatter(x=rows["time"], y=rows["solve_time_s"], name="solve time [s]",
+                             mode="lines"))
+    if "iterations" in rows:
+        fig.add_trace(go.Scatter(x=rows["time"], y=rows["iterations"], name="iterations",
+                                 mode="lines", line={"dash": "dot"}), secondary_y=True)
+    if "fallback" in rows:
+        fb = rows[rows["fallback"].fillna(False).astype(bool)]
+        if len(fb):
+            fig.add_trace(go.Scatter(x=fb["time"], y=fb["solve_time_s"], mode="markers",
+                                     name="fallback", marker={"color": "red", "size": 9}))
+    fig.update_yaxes(title_text="s")
+    fig.update_yaxes(title_text="iterations", secondary_y=True)
+    fig.update_layout(height=320, margin={"t": 30, "b": 20}, legend={"orientation": "h"},
+                      title="solver per step")
+    return fig
+
+
+def soft_limit_figure(steps: pd.DataFrame) -> go.Figure:
+    """Excess beyond each soft limit per step, in the MPC's slack units (> 0: violated)."""
+    fig = go.Figure()
+    for col in [c for c in steps.columns if ": excess" in c]:
+        fig.add_trace(go.Scatter(x=steps["time"], y=steps[col], name=col.replace(": excess", ""),
+                                 mode="lines"))
+    fig.add_hline(y=0, line=_LIMIT_STYLE)
+    fig.update_layout(height=320, yaxis_title="excess [slack units]", margin={"t": 30, "b": 20},
+                      legend={"orientation": "h"}, title="distance beyond each soft limit")
+    return fig
+
+
+def comparison_figure(frames: Mapping[str, pd.DataFrame], dry_ratio: float,
+                      columns: Sequence[str] = ("fresh", "t_air", "co2_ppm")) -> go.Figure:
+    """Several runs overlaid: fresh weight, air temperature and CO2."""
+    titles = {"fresh": "fresh weight [g/m²]", "t_air": "air temperature [°C]",
+              "co2_ppm": "CO2 [ppm]", "rh": "RH [%]"}
+    fig = make_subplots(rows=len(columns), cols=1, shared_xaxes=False, vertical_spacing=0.08,
+                        subplot_titles=[titles.get(c, c) for c in columns])
+    palette = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2",
+               "#17becf"]
+    for i, (label, frame) in enumerate(frames.items()):
+        hours = (pd.to_datetime(frame["time"]) - pd.to_datetime(frame["time"]).iloc[0]) \
+            / pd.Timedelta(hours=1)
+        for r, col in enumerate(columns, start=1):
+            y = fresh_weight(frame, dry_ratio) if col == "fresh" else frame[col]
+            fig.add_trace(go.Scatter(x=hours, y=y, name=label, legendgroup=label,
+                                     showlegend=r == 1,
+                                     line={"color": palette[i % len(palette)]}), r, 1)
+    fig.update_xaxes(title_text="hours from start", row=len(columns), col=1)
+    fig.update_layout(height=250 * len(columns), margin={"t": 40, "b": 20},
+                      legend={"orientation": "h"})
+    return fig

@@ -1,0 +1,46 @@
+"""``ghmpc app``: start the Streamlit app (``streamlit run .../main.py``), headless by default.
+
+Extra arguments are forwarded to ``streamlit run``, e.g. ``ghmpc app --server.port 8600``.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import typer
+
+#: The Streamlit script.
+MAIN_SCRIPT = Path(__file__).with_name("main.py")
+#: Defaults added unless the caller gives the same option.
+DEFAULT_OPTIONS: dict[str, str] = {
+    "--server.headless": "true",
+    "--browser.gatherUsageStats": "false",
+}
+
+
+def streamlit_command(extra: list[str]) -> list[str]:
+    """The ``streamlit run`` command line for ``extra`` forwarded arguments."""
+    given = {arg.split("=", 1)[0] for arg in extra if arg.startswith("--")}
+    defaults: list[str] = []
+    for option, value in DEFAULT_OPTIONS.items():
+        if option not in given:
+            defaults += [option, value]
+    return [sys.executable, "-m", "streamlit", "run", str(MAIN_SCRIPT), *defaults, *extra]
+
+
+def app_command(ctx: typer.Context) -> None:
+    """Start the educational web app (extra options go to ``streamlit run``)."""
+    try:
+        import streamlit  # noqa: F401
+    except ImportError:
+        typer.secho("error: the app needs the 'app' extra: pip install 'ghmpc[app]'",
+                    fg=typer.colors.RED, err=True)
+        raise typer.Exit(code=2) from None
+    cmd = streamlit_command(list(ctx.args))
+    try:
+        code = subprocess.call(cmd)
+    except KeyboardInterrupt:  # Ctrl-C stops streamlit too (same process group)
+        code = 130
+    raise typer.Exit(code=code)

@@ -1,0 +1,170 @@
+"""Runs in a background thread, with progress, elapsed and remaining time, and cancel.
+
+The worker never touches Streamlit: it updates a :class:`Job` under a lock and the page polls
+:meth:`Job.snapshot`. Cancelling sets an event that the progress callback checks after every
+step; it then raises :class:`_Cancelled`, which unwinds the closed loop and is caught here.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from ghmpc.errors import GhmpcError
+
+log = logging.getLogger(__name__)
+
+#: States of a job.
+QUEUED, RUNNING, DONE, FAILED, CANCELLED = "queued", "running", "done", "failed", "cancelled"
+
+
+class _Cancelled(Exception):
+    """Raised by the progress callback to stop a run the user cancelled."""
+
+
+@dataclass(frozen=True)
+class JobSnapshot:
+    """A consistent copy of a job's state for the page."""
+
+    label: str
+    status: str
+    phase: str
+    done: int
+    total: int
+    elapsed_s: float
+    remaining_s: float | None
+    error: str | None
+    details: str | None
+
+    @property
+    def fraction(self) -> float:
+        return 0.0 if self.total <= 0 else min(1.0, self.done / self.total)
+
+    @property
+    def finished(self) -> bool:
+        return self.status in (DONE, FAILED, CANCELLED)
+
+
+@dataclass
+class Job:
+    """One run of ``target(progress=..., phase=...)`` in a daemon thread."""
+
+    label: str
+    target: Callable[..., Any]
+    meta: dict[str, Any] = field(default_factory=dict)
+    status: str = QUEUED
+    phase: str = "queued"
+    done: int = 0
+    total: int = 0
+    result: Any = None
+    error: str | None = None
+    details: str | None = None
+    started: float | None = None
+    first_step: float | None = None
+    finished_at: float | None = None
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+    _cancel: threading.Event = field(default_factory=threading.Event, repr=False)
+    _thread: threading.Thread | None = field(default=None, repr=False)
+
+    # ------------------------------------------------------------------ control
+    def start(self) -> Job:
+        with self._lock:
+            if self._thread is not None:
+                return self
+            self.started = time.monotonic()
+            self.status, self.phase = RUNNING, "starting"
+            self._thread = threading.Thread(target=self._work, name=f"ghmpc-run-{self.label}",
+                                            daemon=True)
+        self._thread.start()
+        return self
+
+    def cancel(self) -> None:
+        """Ask the run to stop after its current step."""
+        self._cancel.set()
+        with self._lock:
+            if self.status == RUNNING:
+                self.phase = "cancelling after the current step"
+
+    @property
+    def cancel_requested(self) -> bool:
+        return self._cancel.is_set()
+
+    def join(self, timeout: float | None = None) -> bool:
+        """Wait for the worker; True when it has finished."""
+        if self._thread is not None:
+            self._thread.join(timeout)
+        return self.snapshot().finished
+
+    # ------------------------------------------------------------------ worker side
+    def _progress(self, done: int, total: int) -> None:
+        now = time.monotonic()
+        with self._lock:
+            if self.first_step is None:
+                self.first_step = now
+                self.phase = "running"
+            self.done, self.total = int(done), int(total)
+        if self._cancel.is_set():
+            raise _Cancelled()
+
+    def _phase(self, text: str) -> None:
+        with self._lock:
+            self.phase = text
+        if self._cancel.is_set():
+            raise _Cancelled()
+
+    def _work(self) -> None:
+        try:
+            result = self.target(progress=self._progress, phase=self._phase)
+        except _Cancelled:
+            self._finish(CANCELLED, error=f"cancelled by the user after {self.done} of "
+                                          f"{self.total} steps")
+        except GhmpcError as exc:
+            self._finish(FAILED, error=str(exc))
+        except Exception as exc:  # noqa: BLE001 - anything else is shown, never crashes the page
+            log.exception("run %s failed", self.label)
+            self._finish(FAILED, error=f"unexpected error: {type(exc).__name__}: {exc}",
+                         details=traceback.format_exc())
+        else:
+            with self._lock:
+                self.result = result
+            self._finish(DONE)
+
+    def _finish(self, status: str, error: str | None = None, details: str | None = None) -> None:
+        with self._lock:
+            self.status, self.error, self.details = status, error, details
+            self.phase = status
+            self.finished_at = time.monotonic()
+
+    # ------------------------------------------------------------------ page side
+    def snapshot(self) -> JobSnapshot:
+        with self._lock:
+            now = self.finished_at or time.monotonic()
+            elapsed = 0.0 if self.started is None else now - self.started
+            remaining: float | None = None
+            if self.status != RUNNING:
+                remaining = 0.0 if self.status == DONE else None
+            elif self.first_step is not None and self.done > 1 and self.total > 0:
+                # the first callback comes after step 1: the clock since then covers done - 1
+                per_step = (now - self.first_step) / (self.done - 1)
+                remaining = max(0.0, per_step * (self.total - self.done))
+            return JobSnapshot(self.label, self.status, self.phase, self.done, self.total,
+                               elapsed, remaining, self.error, self.details)
+
+
+def format_seconds(seconds: float | None) -> str:
+    """``1 min 05 s``-style duration; an em dash when unknown."""
+    if seconds is None:
+        return "—"
+    s = int(round(seconds))
+    if s < 60:
+        return f"{s} s"
+    m, s = divmod(s, 60)
+    if m < 60:
+        return f"{m} min {s:02d} s"
+    h, m = divmod(m, 60)
+    return f"{h} h {m:02d} min"
