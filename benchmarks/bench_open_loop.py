@@ -38,7 +38,7 @@ def main() -> None:
     D = w.matrix()[:n]
     U = np.tile(u, (n, 1))
     results = {}
-    for tol in (1e-6, 1e-8, 1e-9):
+    for tol in (1e-6, 1e-7, 1e-8, 1e-9):  # 1e-7 is what the CLI uses
         t0 = time.perf_counter()
         sim = PlantSimulator(model, dt, rtol=tol, atol=tol)
         sim.integrator.mapaccum("run", n)

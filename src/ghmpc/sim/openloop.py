@@ -55,7 +55,7 @@ def simulate_open_loop(
     *,
     seed_fresh_weight: float = 50.0,
     spin: bool = True,
-    rtol: float = 1e-8,
+    rtol: float = 1e-7,
 ) -> OpenLoopResult:
     """Integrate ``n_steps`` of ``dt`` with constant ``inputs`` [%] (4)."""
     u = np.asarray(inputs, float).reshape(-1)
