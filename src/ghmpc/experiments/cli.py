@@ -1,0 +1,204 @@
+"""``ghmpc reproduce steps|table|ablation`` and ``ghmpc sweep`` (registered by :mod:`ghmpc.cli`)."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ghmpc.errors import GhmpcError
+
+reproduce_app = typer.Typer(
+    help="Reproduce the paper's experiments and the ablation of the corrections.",
+    no_args_is_help=True,
+    add_completion=False,
+)
+log = logging.getLogger(__name__)
+
+Out_ = Annotated[Path, typer.Option("--out", help="output folder")]
+Days_ = Annotated[float, typer.Option(help="length of each run [days]")]
+Dt_ = Annotated[float, typer.Option(help="sampling time Ts [s]")]
+Start_ = Annotated[str, typer.Option(help="start time, ISO (UTC); the paper's is 11 October")]
+Offline_ = Annotated[bool, typer.Option("--offline/--online",
+                                        help="offline default data (no network) or online sources")]
+Weather_ = Annotated[Path | None, typer.Option(help="weather CSV instead of the default")]
+Place_ = Annotated[str | None, typer.Option(help="place name (online with cache, offline fallback)")]
+Workers_ = Annotated[int, typer.Option(help="dask worker processes (0: serial, no dask)")]
+Scheduler_ = Annotated[str | None, typer.Option(help="existing dask scheduler, tcp://HOST:PORT")]
+DEFAULT_START = "2024-10-11T00:00:00Z"
+
+
+def _fail(exc: Exception) -> None:
+    typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
+    raise typer.Exit(code=2)
+
+
+def _split(text: str, name: str) -> list[str]:
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if not items:
+        raise typer.BadParameter(f"--{name} needs at least one comma-separated value")
+    return items
+
+
+def _echo_outcome(o) -> None:  # type: ignore[no-untyped-def]
+    if not o.ok:
+        typer.secho(f"  {o.task.key}: FAILED: {o.error.splitlines()[0]}", fg=typer.colors.RED, err=True)
+        return
+    v = o.value
+    k = v.get("kpis", {})
+    how = "reused" if v.get("skipped") else f"{v.get('wall_s', 0.0) / 60:.1f} min"
+    typer.echo(f"  {o.task.key}: total {k.get('total', float('nan')):.2f} EUR ({how})", err=True)
+
+
+@reproduce_app.command("steps")
+def steps_command(
+    out: Out_,
+    days: Days_ = 1.0,
+    dt: Dt_ = 120.0,
+    variants: Annotated[str, typer.Option(help="comma-separated: faithful,corrected")] = "faithful,corrected",
+    start: Start_ = DEFAULT_START,
+    weather: Weather_ = None,
+    place: Place_ = None,
+    offline: Offline_ = True,
+    seed_weight: Annotated[float, typer.Option(help="seedling fresh weight [g/m²]")] = 50.0,
+) -> None:
+    """Open-loop step responses: each actuator from off to 100 % alone, and no step (SPEC §9.1)."""
+    from ghmpc.experiments.report import command_line
+    from ghmpc.experiments.steps import run_steps
+
+    vs = _split(variants, "variants")
+    cmd = command_line(["reproduce", "steps"], {
+        "out": out, "days": days, "dt": dt, "variants": vs, "start": start, "weather": weather,
+        "place": place, "offline": offline, "seed_weight": seed_weight})
+    try:
+        res = run_steps(out, days=days, dt=dt, variants=vs, start=start,
+                        weather_file=str(weather) if weather else None, place=place,
+                        offline=offline, seed_weight=seed_weight, command=cmd)
+    except GhmpcError as exc:
+        _fail(exc)
+        return
+    for c in res.claims:
+        typer.echo(f"{c['variant']:>9}  {c['claim']}: {c['verdict']}")
+    typer.echo(f"report: {res.report}")
+
+
+@reproduce_app.command("table")
+def table_command(
+    out: Out_,
+    days: Days_ = 15.0,
+    dt: Dt_ = 120.0,
+    horizon: Annotated[int, typer.Option(help="MPC horizon N [steps]")] = 30,
+    variants: Annotated[str, typer.Option(help="comma-separated: faithful,corrected")] = "faithful,corrected",
+    controllers: Annotated[str, typer.Option(help="comma-separated: none,nempc,nempc-money,rule")] = "none,nempc,nempc-money,rule",
+    workers: Workers_ = 2,
+    scheduler: Scheduler_ = None,
+    resume: Annotated[bool, typer.Option(help="reuse finished runs in --out, continue unfinished ones")] = False,
+    jit: Annotated[bool, typer.Option("--jit/--no-jit", help="compile the NLP with gcc (about 3x faster solves, ~1 min build)")] = True,
+    start: Start_ = DEFAULT_START,
+    weather: Weather_ = None,
+    place: Place_ = None,
+    offline: Offline_ = True,
+) -> None:
+    """The paper's 15-day table: no control, NEMPC (CO2 cost), NEMPC (money only), rule-based."""
+    from ghmpc.experiments.report import command_line
+    from ghmpc.experiments.table import run_table
+
+    vs, cs = _split(variants, "variants"), _split(controllers, "controllers")
+    cmd = command_line(["reproduce", "table"], {
+        "out": out, "days": days, "dt": dt, "horizon": horizon, "variants": vs, "controllers": cs,
+        "workers": workers, "scheduler": scheduler, "resume": resume, "jit": jit, "start": start,
+        "weather": weather, "place": place, "offline": offline})
+    typer.echo(f"{len(vs) * len(cs)} runs of {days:g} days on "
+               f"{scheduler or (f'{workers} workers' if workers else 'this process')}", err=True)
+    try:
+        res = run_table(out, days=days, dt=dt, horizon=horizon, variants=vs, controllers=cs,
+                        start=start, jit=jit, offline=offline,
+                        weather_file=str(weather) if weather else None, place=place, resume=resume,
+                        workers=workers, scheduler=scheduler, command=cmd, on_result=_echo_outcome)
+    except GhmpcError as exc:
+        _fail(exc)
+        return
+    typer.echo(f"wall time {res.wall_s / 60:.1f} min; report: {res.report}")
+    if res.failed:
+        raise typer.Exit(code=1)
+
+
+@reproduce_app.command("ablation")
+def ablation_command(
+    out: Out_,
+    days: Days_ = 15.0,
+    dt: Dt_ = 120.0,
+    horizon: Annotated[int, typer.Option(help="MPC horizon N [steps]")] = 30,
+    controllers: Annotated[str, typer.Option(help="comma-separated: none,nempc,nempc-money,rule")] = "none,nempc",
+    switches: Annotated[str | None, typer.Option(help="comma-separated correction switches (default: all)")] = None,
+    workers: Workers_ = 2,
+    scheduler: Scheduler_ = None,
+    resume: Annotated[bool, typer.Option("--resume/--no-resume", help="reuse finished runs, continue unfinished ones")] = True,
+    jit: Annotated[bool, typer.Option("--jit/--no-jit", help="compile the NLP with gcc")] = True,
+    start: Start_ = DEFAULT_START,
+    weather: Weather_ = None,
+    place: Place_ = None,
+    offline: Offline_ = True,
+) -> None:
+    """One correction switch at a time on top of faithful: effect on yield, profit and CO2."""
+    from ghmpc.experiments.ablation import run_ablation
+    from ghmpc.experiments.report import command_line
+
+    cs = _split(controllers, "controllers")
+    sw = _split(switches, "switches") if switches else None
+    cmd = command_line(["reproduce", "ablation"], {
+        "out": out, "days": days, "dt": dt, "horizon": horizon, "controllers": cs, "switches": sw,
+        "workers": workers, "scheduler": scheduler, "resume": resume, "jit": jit, "start": start,
+        "weather": weather, "place": place, "offline": offline})
+    try:
+        res = run_ablation(out, days=days, dt=dt, horizon=horizon, controllers=cs, switches=sw,
+                           start=start, jit=jit, offline=offline,
+                           weather_file=str(weather) if weather else None, place=place,
+                           resume=resume, workers=workers, scheduler=scheduler, command=cmd,
+                           on_result=_echo_outcome)
+    except GhmpcError as exc:
+        _fail(exc)
+        return
+    typer.echo(f"wall time {res.wall_s / 60:.1f} min; report: {res.report}")
+    if res.failed:
+        raise typer.Exit(code=1)
+
+
+def sweep_command(
+    config: Annotated[Path, typer.Option("--config", help="sweep TOML: [base] settings and [grid] lists")],
+    out: Out_,
+    scheduler: Scheduler_ = None,
+    workers: Annotated[int, typer.Option(help="LocalCluster worker processes (0: serial, no dask)")] = 2,
+    retry_failed: Annotated[bool, typer.Option("--retry-failed", help="run failed scenarios again")] = False,
+    trajectories: Annotated[bool | None, typer.Option("--trajectories/--no-trajectories",
+                                                      help="store each trajectory (default: the config's)")] = None,
+    keep_runs: Annotated[bool, typer.Option("--keep-runs", help="full run folders in DIR/runs/<id> (resumable within a scenario; needs a shared filesystem)")] = False,
+) -> None:
+    """Cartesian sweep over places x dates x greenhouses x controllers on dask; KPIs to Parquet."""
+    from ghmpc.experiments.report import command_line
+    from ghmpc.experiments.sweep import STATUS_OK, load_config, run_sweep
+
+    cmd = command_line(["sweep"], {"config": config, "out": out, "scheduler": scheduler,
+                                   "workers": workers, "retry_failed": retry_failed or None,
+                                   "trajectories": trajectories, "keep_runs": keep_runs or None})
+
+    def echo(row: dict) -> None:  # type: ignore[type-arg]
+        if row["status"] == STATUS_OK:
+            typer.echo(f"  {row['scenario_id']} {row.get('label')} {row.get('start')} "
+                       f"{row.get('controller')}: total {row.get('eur_total', float('nan')):.2f} EUR "
+                       f"({row.get('wall_s', 0.0):.1f} s)", err=True)
+        else:
+            first = str(row.get("error") or "").splitlines()[0] if row.get("error") else ""
+            typer.secho(f"  {row['scenario_id']} FAILED: {first}", fg=typer.colors.RED, err=True)
+
+    try:
+        cfg = load_config(config)
+        res = run_sweep(cfg, out, scheduler=scheduler, workers=workers, retry_failed=retry_failed,
+                        trajectories=trajectories, keep_runs=keep_runs, command=cmd, on_result=echo)
+    except GhmpcError as exc:
+        _fail(exc)
+        return
+    typer.echo(f"{res.total} scenarios: ran {len(res.ran)} ({len(res.failed)} failed), skipped "
+               f"{len(res.skipped)} already stored; {res.wall_s:.1f} s; report: {res.report}")

@@ -1,0 +1,155 @@
+"""What every experiment's ``report.md`` states: the exact command, versions, data sources.
+
+The helpers here are pure formatting and bookkeeping; each experiment module assembles its own
+sections and calls :func:`write_report`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import shlex
+import subprocess
+from collections.abc import Iterable, Mapping, Sequence
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from ghmpc import __version__
+
+#: Packages whose versions every report lists (those missing are skipped).
+VERSION_PACKAGES: tuple[str, ...] = ("casadi", "numpy", "pandas", "pvlib", "pyarrow", "dask",
+                                     "distributed", "duckdb")
+
+
+def versions() -> dict[str, str]:
+    """Versions of ghmpc, Python and the numerical packages, plus the git commit if known."""
+    out = {"ghmpc": __version__, "python": platform.python_version()}
+    for pkg in VERSION_PACKAGES:
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            continue
+    commit = git_commit()
+    if commit:
+        out["git commit"] = commit
+    out["machine"] = f"{platform.system()} {platform.machine()}, {os.cpu_count()} CPUs"
+    return out
+
+
+def git_commit() -> str | None:
+    """The commit of the ghmpc source tree (with ``+dirty`` when files changed), or None."""
+    here = Path(__file__).resolve().parent
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here, capture_output=True,
+                             text=True, timeout=5, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return rev or None
+
+
+def command_line(words: Sequence[str], options: Mapping[str, Any]) -> str:
+    """``ghmpc <words> --key value ...`` from resolved options (flags for booleans).
+
+    A boolean ``True`` becomes ``--key``, ``False`` ``--no-key``; None is left out; lists are
+    joined with commas. Option names use dashes.
+    """
+    parts = ["ghmpc", *words]
+    for key, val in options.items():
+        flag = "--" + key.replace("_", "-")
+        if val is None:
+            continue
+        if isinstance(val, bool):
+            parts.append(flag if val else "--no-" + key.replace("_", "-"))
+        elif isinstance(val, list | tuple):
+            parts += [flag, ",".join(str(v) for v in val)]
+        else:
+            parts += [flag, str(val)]
+    return shlex.join(parts)
+
+
+def header_lines(title: str, command: str, extra: Iterable[str] = ()) -> list[str]:
+    """Title, the command, and the versions as Markdown lines."""
+    lines = [f"# {title}", "", "Command:", "", "```sh", command, "```", ""]
+    lines += list(extra)
+    lines += ["", "## Versions", ""]
+    lines += [f"* {name}: {ver}" for name, ver in versions().items()]
+    lines.append("")
+    return lines
+
+
+def sources_lines(sources: Iterable[Mapping[str, Any]], notes: Iterable[str] = ()) -> list[str]:
+    """A ``## Data sources`` section from run source dicts (duplicates merged)."""
+    seen: dict[str, set[str]] = {}
+    for src in sources:
+        for name, meta in src.items():
+            if isinstance(meta, Mapping):
+                text = str(meta.get("source") or json.dumps(dict(meta), default=str))
+                kind = meta.get("kind")
+                if kind:
+                    text += f" ({kind})"
+            else:
+                text = str(meta)
+            seen.setdefault(str(name), set()).add(text)
+    lines = ["## Data sources", ""]
+    if not seen:
+        lines.append("* (no run recorded its sources)")
+    for name in sorted(seen):
+        for text in sorted(seen[name]):
+            lines.append(f"* {name}: {text}")
+    for note in sorted(set(notes)):
+        lines.append(f"* note: {note}")
+    lines.append("")
+    return lines
+
+
+def write_report(path: Path, lines: Iterable[str]) -> Path:
+    """Write ``lines`` as ``path`` (parents created); returns the path."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines).rstrip() + "\n", encoding="utf-8")
+    return path
+
+
+def pct_change(new: float, ref: float) -> float:
+    """Relative change ``(new - ref) / |ref|`` in percent (so that a gain is positive even when
+    ``ref`` is a loss); NaN when ``ref`` is 0 or not finite."""
+    if ref == 0 or not math.isfinite(ref) or not math.isfinite(new):
+        return math.nan
+    return (new - ref) / abs(ref) * 100.0
+
+
+def fmt_pct(v: float | None, digits: int = 1) -> str:
+    """``+12.3 %`` style; empty for None/NaN."""
+    if v is None or not math.isfinite(v):
+        return "n/a"
+    return f"{v:+.{digits}f} %"
+
+
+def json_default(o: object) -> object:
+    """``json.dumps`` fallback for numpy scalars and arrays, NaN as null."""
+    import numpy as np
+
+    if isinstance(o, np.integer | np.floating | np.bool_):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+def clean_json(obj: Any) -> Any:
+    """A copy of ``obj`` with NaN/inf floats replaced by None (strict JSON)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, Mapping):
+        return {str(k): clean_json(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [clean_json(v) for v in obj]
+    return obj
+
+
+__all__ = [
+    "clean_json", "command_line", "fmt_pct", "git_commit", "header_lines", "json_default",
+    "pct_change", "sources_lines", "versions", "write_report",
+]

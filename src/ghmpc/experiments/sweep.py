@@ -1,0 +1,863 @@
+"""Parameter sweeps on dask, and the parallel, resumable run machinery of every experiment.
+
+Two layers:
+
+* **Runs in folders** (:func:`run_in_folder`): one closed-loop scenario written to its own folder
+  with :func:`ghmpc.control.runner.run_scenario`'s files; a finished folder is recognised and
+  reused, an unfinished one continues from its checkpoint. :func:`run_with_variant` does the
+  same for a model variant that ``RunSettings`` cannot name (one correction switch on top of
+  ``faithful``, for the ablation).
+* **Execution** (:func:`execute`): a list of :class:`Task` on a dask ``LocalCluster`` of
+  processes (``n_workers`` workers, one thread each), on an existing cluster (``scheduler``
+  address), or serially in this process (``workers=0``). Results are handed to a callback as
+  each task finishes.
+
+The sweep (:func:`run_sweep`, ``ghmpc sweep``) expands a TOML file of base settings and lists
+per key into their Cartesian product, runs every scenario and writes one Parquet file of KPIs
+per scenario to ``DIR/kpis/`` as it finishes (scenario keys as columns, ``status`` and
+``error`` for failures). A rerun skips every scenario already stored with status ``ok``;
+failed ones are retried with ``retry_failed``. Scenario id: the first 16 hex digits of the
+SHA-256 of the full settings dict (sorted JSON), so the same settings always get the same id.
+
+TOML layout (see ``examples/sweep.toml``)::
+
+    name = "seasons"            # optional
+    trajectories = false        # optional: also store every trajectory
+    [base]                      # RunSettings keys, one value each
+    controller = "rule"
+    days = 1.0
+    [grid]                      # RunSettings keys, a list of values each
+    place = ["Bratislava", "Madrid"]
+    start = ["2024-01-15", "2024-07-15"]
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import hashlib
+import itertools
+import json
+import logging
+import math
+import os
+import time
+import traceback
+import uuid
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ghmpc.errors import GhmpcError, ParameterError
+
+log = logging.getLogger(__name__)
+
+#: Top-level keys a sweep TOML may have.
+CONFIG_KEYS = ("name", "description", "trajectories", "base", "grid")
+#: Status values of the KPI dataset.
+STATUS_OK = "ok"
+STATUS_FAILED = "failed"
+#: Steps between two progress files of a run in a folder.
+PROGRESS_EVERY = 60
+
+
+class ConfigError(GhmpcError, ValueError):
+    """A sweep configuration file is malformed or names an unknown setting."""
+
+
+# ============================================================================ runs in folders
+def variant_from_name(name: str):  # type: ignore[no-untyped-def]
+    """``faithful``, ``corrected`` or ``faithful+<switch>`` (one correction on top of faithful)."""
+    from ghmpc.model.parameters import CORRECTION_ITEMS, single_correction, variant_by_name
+
+    if name.startswith("faithful+"):
+        switch = name.split("+", 1)[1]
+        if switch not in CORRECTION_ITEMS:
+            raise ParameterError("variant", name, f"faithful+<switch> with a switch in {sorted(CORRECTION_ITEMS)}")
+        return single_correction(switch)
+    return variant_by_name(name)
+
+
+def run_with_variant(settings: Any, variant: Any, out: str | Path | None = None, *,
+                     resume: bool = False, progress: Callable[[int, int], None] | None = None,
+                     chunk_steps: int = 360) -> Any:
+    """:func:`~ghmpc.control.runner.run_scenario` with the model built from ``variant``.
+
+    ``RunSettings.variant`` names only ``faithful`` and ``corrected``; this runs the same
+    pipeline (weather, prices, carbon intensity, controller, closed loop, KPIs, files) for any
+    :class:`~ghmpc.model.parameters.Variant`. ``settings.variant`` is kept for labels; the
+    variant's name is recorded in ``kpis["meta"]["model_variant"]`` and in the resume key.
+    """
+    from ghmpc.control import runner
+    from ghmpc.control.closed_loop import Series, run_closed_loop
+    from ghmpc.control.kpi import compute_kpis
+    from ghmpc.model import GreenhouseModel, make_geometry
+    from ghmpc.model.model import N_U
+    from ghmpc.sim.openloop import initial_state
+    from ghmpc.sim.scenario import parse_start, prepare_weather
+
+    s = settings
+    geo = make_geometry(s.shape, length=s.length, width=s.width, wall_height=s.wall_height,
+                        roof_tilt=s.roof_tilt, azimuth=s.azimuth, faithful=not variant.true_geometry)
+    model = GreenhouseModel(geometry=geo, variant=variant)
+    n = s.n_steps
+    location = None
+    if s.latitude is not None and s.longitude is not None:
+        from ghmpc.data.location import Location
+
+        location = Location(s.latitude, s.longitude, 0.0, f"{s.latitude:g}, {s.longitude:g}")
+    weather = prepare_weather(model, parse_start(s.start), n + s.horizon + 1, s.dt,
+                              weather_file=s.weather_file, location=location, place=s.place,
+                              offline=s.offline)
+    price, ci, econ_sources = runner.economic_series(s, weather)
+    series = Series(weather.times, weather.matrix(), price, ci)
+    t0 = time.perf_counter()
+    controller = runner.make_controller(s, model)
+    build_s = time.perf_counter() - t0
+    x0 = initial_state(model, weather, np.zeros(N_U), s.dt, seed_fresh_weight=s.seed_weight)
+    result = run_closed_loop(model, controller, series, series, n, x0, s.dt, u0=np.zeros(N_U),
+                             out_dir=out, resume=resume, chunk_steps=chunk_steps,
+                             run_key={**s.to_dict(), "model_variant": variant.name},
+                             progress=progress)
+    frame = result.frame
+    cpu = frame["cpu_time_s"].to_numpy(float)[:n] if s.controller == "nempc" else None
+    kpis = compute_kpis(model, frame, s.dt, price[:n], ci[:n], runner.economics_of(s),
+                        runner.limits_of(s), solver_cpu_s=cpu,
+                        seed_dry_weight=model.x0(s.seed_weight)[9:11])
+    kpis["meta"] = {**kpis.get("meta", {}), "controller": s.controller, "build_s": build_s,
+                    "wall_s": result.wall_s, "resumed_from": result.resumed_from,
+                    "model_variant": variant.name}
+    run = runner.ScenarioRun(s, model, weather, result, kpis, {**weather.sources, **econ_sources},
+                             build_s)
+    if out is not None:
+        runner.write_outputs(run, Path(out))
+    return run
+
+
+def _same_json(a: Any, b: Any) -> bool:
+    return json.dumps(a, sort_keys=True, default=str) == json.dumps(b, sort_keys=True, default=str)
+
+
+def folder_result(out: str | Path, settings: Mapping[str, Any],
+                  model_variant: str | None = None) -> dict[str, Any] | None:
+    """The stored summary of a finished run in ``out`` with these settings, or None."""
+    out = Path(out)
+    done = out / "experiment.json"
+    if not done.is_file() or not (out / "kpis.json").is_file():
+        return None
+    try:
+        info = json.loads(done.read_text(encoding="utf-8"))
+        payload = json.loads((out / "kpis.json").read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return None
+    if not _same_json(info.get("settings"), dict(settings)) or info.get("model_variant") != model_variant:
+        return None
+    kpis = {k: payload[k] for k in ("eur", "physical", "limits_hours", "solver", "meta", "total")
+            if k in payload}
+    return {**info, "kpis": kpis, "sources": payload.get("sources", {}), "skipped": True}
+
+
+def run_in_folder(settings: Mapping[str, Any], out: str | Path, *, model_variant: str | None = None,
+                  resume: bool = True, chunk_steps: int = 360) -> dict[str, Any]:
+    """Run one scenario into ``out`` (resumable) and return a JSON-ready summary.
+
+    Parameters
+    ----------
+    settings
+        A :class:`~ghmpc.control.runner.RunSettings` dict.
+    out
+        The run's folder (``trajectory.parquet``, ``kpis.json``, ``report.md``, checkpoints);
+        ``experiment.json`` marks it finished.
+    model_variant
+        None: the variant ``settings["variant"]`` names; otherwise a name for
+        :func:`variant_from_name` (``faithful+<switch>``).
+    resume
+        Reuse a finished folder with the same settings, and continue an unfinished one from its
+        checkpoint. False: start again.
+
+    Returns
+    -------
+    ``{"out", "settings", "model_variant", "kpis", "sources", "notes", "wall_s", "skipped",
+    "finished"}``.
+    """
+    from ghmpc.control.runner import RunSettings, run_scenario
+    from ghmpc.experiments.report import clean_json, json_default
+
+    s = RunSettings.from_dict(dict(settings))
+    sdict = s.to_dict()
+    out = Path(out)
+    if resume:
+        stored = folder_result(out, sdict, model_variant)
+        if stored is not None:
+            return stored
+    run_key = sdict if model_variant is None else {**sdict, "model_variant": model_variant}
+    can_resume = False
+    if resume and (out / "run.json").is_file():
+        try:
+            can_resume = _same_json(json.loads((out / "run.json").read_text())["run_key"], run_key)
+        except (OSError, KeyError, json.JSONDecodeError):
+            can_resume = False
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "experiment.json").unlink(missing_ok=True)
+    t0 = time.perf_counter()
+    progress = _progress_writer(out / "progress.json")
+    if model_variant is None:
+        run = run_scenario(s, out, resume=can_resume, progress=progress, chunk_steps=chunk_steps)
+    else:
+        run = run_with_variant(s, variant_from_name(model_variant), out, resume=can_resume,
+                               progress=progress, chunk_steps=chunk_steps)
+    info = {
+        "out": str(out), "settings": sdict, "model_variant": model_variant,
+        "notes": list(run.weather.notes), "wall_s": time.perf_counter() - t0,
+        "finished": _now(), "site": run.weather.location.name,
+    }
+    (out / "experiment.json").write_text(json.dumps(clean_json(info), indent=2, default=json_default))
+    return clean_json({**info, "kpis": run.kpis, "sources": run.sources, "skipped": False})
+
+
+def _progress_writer(path: Path) -> Callable[[int, int], None]:
+    t0 = time.perf_counter()
+
+    def write(done: int, total: int) -> None:
+        if done % PROGRESS_EVERY and done != total:
+            return
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps({"done": done, "total": total, "elapsed_s": time.perf_counter() - t0,
+                                   "time": _now()}))
+        os.replace(tmp, path)
+
+    return write
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+
+
+# ============================================================================ execution
+@dataclass(frozen=True)
+class Task:
+    """One unit of work: ``func(**kwargs)`` (importable, picklable), higher priority first."""
+
+    key: str
+    func: Callable[..., Any]
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    priority: int = 0
+
+
+@dataclass
+class Outcome:
+    task: Task
+    ok: bool
+    value: Any = None
+    error: str = ""
+    error_type: str = ""
+
+
+def _call(func: Callable[..., Any], kwargs: dict[str, Any]) -> Any:
+    return func(**kwargs)
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: str | None = None, workers: int = 2, *, processes: bool = True) -> Iterator[Any]:
+    """A dask ``Client``: on ``scheduler`` (``tcp://HOST:PORT``) if given, else on a new
+    ``LocalCluster`` of ``workers`` worker processes with one thread each, on 127.0.0.1 and
+    without a dashboard. The cluster is closed on exit; an existing cluster is left running."""
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError as exc:  # pragma: no cover - depends on the installed extras
+        raise GhmpcError("parallel runs need the 'sweep' extra: pip install 'ghmpc[sweep]'") from exc
+    if scheduler:
+        client = Client(scheduler, timeout="30s")
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    if workers < 1:
+        raise ParameterError("workers", workers, "at least 1 (0 runs serially without dask)")
+    quiet = not logging.getLogger().isEnabledFor(logging.INFO)
+    if quiet:  # the scheduler and nannies run in this process and log every connection at INFO
+        for name in ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.core"):
+            logging.getLogger(name).setLevel(logging.WARNING)
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
+                           host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
+    client = Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        cluster.close()
+
+
+def execute(tasks: Sequence[Task], *, workers: int = 2, scheduler: str | None = None,
+            processes: bool = True,
+            on_result: Callable[[Outcome], None] | None = None) -> list[Outcome]:
+    """Run ``tasks``; call ``on_result`` as each finishes; return the outcomes in task order.
+
+    ``workers=0`` (and no ``scheduler``) runs them one after the other in this process, highest
+    priority first. A task that raises is an outcome with ``ok=False`` and the error text; the
+    other tasks go on.
+    """
+    outcomes: dict[str, Outcome] = {}
+    keys = [t.key for t in tasks]
+    if len(set(keys)) != len(keys):
+        raise ParameterError("task keys", keys, "unique keys")
+
+    def record(o: Outcome) -> None:
+        outcomes[o.task.key] = o
+        if on_result is not None:
+            on_result(o)
+
+    if not tasks:
+        return []
+    if workers == 0 and not scheduler:
+        for t in sorted(tasks, key=lambda t: -t.priority):
+            try:
+                record(Outcome(t, True, _call(t.func, t.kwargs)))
+            except Exception as exc:  # noqa: BLE001 - every failure is recorded, the rest go on
+                record(Outcome(t, False, None, _error_text(exc), type(exc).__name__))
+        return [outcomes[k] for k in keys]
+    from dask.distributed import as_completed
+
+    with dask_client(scheduler, workers, processes=processes) as client:
+        suffix = uuid.uuid4().hex[:8]  # keys unique on a shared scheduler
+        futures = {}
+        for t in sorted(tasks, key=lambda t: -t.priority):
+            fut = client.submit(_call, t.func, t.kwargs, key=f"{t.key}-{suffix}", pure=False,
+                                priority=t.priority)
+            futures[fut] = t
+        for fut in as_completed(list(futures)):
+            t = futures[fut]
+            try:
+                record(Outcome(t, True, fut.result()))
+            except Exception as exc:  # noqa: BLE001 - a failed task (or a lost worker) is recorded
+                record(Outcome(t, False, None, _error_text(exc), type(exc).__name__))
+            fut.release()
+    return [outcomes[k] for k in keys]
+
+
+def _error_text(exc: BaseException, limit: int = 4000) -> str:
+    text = "".join(traceback.format_exception_only(type(exc), exc)).strip()
+    tb = "".join(traceback.format_tb(exc.__traceback__)[-3:]) if exc.__traceback__ else ""
+    full = f"{text}\n{tb}".strip()
+    return full[:limit]
+
+
+# ============================================================================ sweep config
+@dataclass(frozen=True)
+class SweepConfig:
+    """A parsed sweep file: base settings, grid of lists, options."""
+
+    base: dict[str, Any]
+    grid: dict[str, list[Any]]
+    name: str = "sweep"
+    description: str = ""
+    trajectories: bool = False
+    source: str = ""
+    text: str = ""
+
+    def scenarios(self) -> list[tuple[str, Any, dict[str, Any]]]:
+        """``(scenario_id, RunSettings, grid values)`` for the Cartesian product, validated.
+
+        Identical combinations (the same id) are kept once.
+        """
+        return expand(self.base, self.grid, source=self.source)
+
+
+def _normalise(key: str, value: Any) -> Any:
+    if isinstance(value, _dt.datetime):
+        return value.isoformat()
+    if isinstance(value, _dt.date):
+        return value.isoformat()
+    return value
+
+
+def load_config(path: str | Path) -> SweepConfig:
+    """Read and check a sweep TOML file (keys validated with ``RunSettings.from_dict``)."""
+    import tomllib
+
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"sweep config {p}: cannot read it ({exc.strerror or exc})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"sweep config {p}: not valid TOML: {exc}") from None
+    return config_from_dict(data, source=str(p), text=text)
+
+
+def config_from_dict(data: Mapping[str, Any], *, source: str = "<dict>", text: str = "") -> SweepConfig:
+    """A :class:`SweepConfig` from the parsed TOML (see the module docstring for the layout)."""
+    import difflib
+
+    from ghmpc.control.runner import RunSettings
+
+    unknown = sorted(set(data) - set(CONFIG_KEYS))
+    if unknown:
+        hint = difflib.get_close_matches(unknown[0], CONFIG_KEYS, n=1)
+        known = {f.name for f in fields(RunSettings)}
+        extra = (f" (did you mean {hint[0]!r}?)" if hint else
+                 " (settings go into [base] or [grid])" if unknown[0] in known else "")
+        raise ConfigError(f"sweep config {source}: unknown top-level key {unknown[0]!r}{extra}; "
+                          f"expected {list(CONFIG_KEYS)}")
+    base = data.get("base", {})
+    grid = data.get("grid", {})
+    if not isinstance(base, Mapping) or not isinstance(grid, Mapping):
+        raise ConfigError(f"sweep config {source}: [base] and [grid] must be tables")
+    base = {k: _normalise(k, v) for k, v in base.items()}
+    clean_grid: dict[str, list[Any]] = {}
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"sweep config {source}: grid.{key} must be a non-empty list of values, "
+                              f"got {values!r}")
+        if key in base:
+            raise ConfigError(f"sweep config {source}: {key!r} is in both [base] and [grid]; keep one")
+        clean_grid[key] = [_normalise(key, v) for v in values]
+    # unknown or badly typed keys: one check of every key with its first value
+    try:
+        RunSettings.from_dict({**base, **{k: v[0] for k, v in clean_grid.items()}})
+    except ParameterError as exc:
+        raise ConfigError(f"sweep config {source}: {exc}") from None
+    trajectories = data.get("trajectories", False)
+    if not isinstance(trajectories, bool):
+        raise ConfigError(f"sweep config {source}: trajectories must be true or false")
+    return SweepConfig(dict(base), clean_grid, str(data.get("name", Path(source).stem or "sweep")),
+                       str(data.get("description", "")), trajectories, source, text)
+
+
+def expand(base: Mapping[str, Any], grid: Mapping[str, Sequence[Any]], *,
+           source: str = "<dict>") -> list[tuple[str, Any, dict[str, Any]]]:
+    """The Cartesian product of ``grid`` on top of ``base``, as validated settings with ids."""
+    from ghmpc.control.runner import RunSettings
+
+    keys = list(grid)
+    out: list[tuple[str, Any, dict[str, Any]]] = []
+    seen: set[str] = set()
+    for combo in itertools.product(*(grid[k] for k in keys)):
+        values = dict(zip(keys, combo, strict=True))
+        try:
+            s = RunSettings.from_dict({**base, **values})
+        except ParameterError as exc:
+            desc = ", ".join(f"{k}={v!r}" for k, v in values.items())
+            raise ConfigError(f"sweep config {source}: scenario ({desc}): {exc}") from None
+        sid = scenario_id(s)
+        if sid in seen:
+            continue
+        seen.add(sid)
+        out.append((sid, s, values))
+    return out
+
+
+def scenario_id(settings: Any) -> str:
+    """Stable id of a scenario: SHA-256 of the sorted JSON of the full settings dict (16 hex)."""
+    d = settings.to_dict() if hasattr(settings, "to_dict") else dict(settings)
+    return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def season_of(start: str) -> str:
+    """Meteorological season of a start date (northern hemisphere): DJF winter, MAM spring, ..."""
+    month = pd.Timestamp(start).month
+    return {12: "winter", 1: "winter", 2: "winter", 3: "spring", 4: "spring", 5: "spring",
+            6: "summer", 7: "summer", 8: "summer"}.get(month, "autumn")
+
+
+# ============================================================================ KPI rows
+_SECTION_PREFIX = {"physical": "", "limits_hours": "hours_", "solver": "solver_", "meta": "meta_"}
+_FIXED_COLUMNS: dict[str, str] = {
+    "scenario_id": "string", "status": "string", "error": "string", "error_type": "string",
+    "attempt": "int64", "started": "string", "finished": "string", "wall_s": "float64",
+    "worker": "string", "season": "string", "site": "string", "label": "string",
+    "sources_json": "string",
+}
+
+
+def flatten_kpis(kpis: Mapping[str, Any]) -> dict[str, Any]:
+    """One flat row of a run's KPIs: ``eur_<row>`` [EUR], the physical figures, ``hours_<limit>``,
+    ``solver_<stat>`` and ``meta_<item>``; nested values as JSON text."""
+    row: dict[str, Any] = {f"eur_{k}": v for k, v in kpis.get("eur", {}).items()}
+    for section, prefix in _SECTION_PREFIX.items():
+        for k, v in kpis.get(section, {}).items():
+            row[f"{prefix}{k}"] = json.dumps(v, default=str) if isinstance(v, Mapping | list) else v
+    return row
+
+
+@lru_cache(maxsize=1)
+def kpi_template() -> dict[str, str]:
+    """Column name -> Arrow type name of :func:`flatten_kpis` rows, from a tiny synthetic run,
+    so that every KPI file (failed ones included) has the same columns."""
+    from ghmpc.control.kpi import compute_kpis
+    from ghmpc.model import GreenhouseModel
+
+    model = GreenhouseModel()
+    frame = pd.DataFrame({"u_fan": [0.0, np.nan], "u_heater": [0.0, np.nan],
+                          "u_humidifier": [0.0, np.nan], "u_co2": [0.0, np.nan],
+                          "t_air": [15.0, 15.0], "co2_ppm": [400.0, 400.0], "rh": [60.0, 60.0],
+                          "x_sdw": [1.5, 1.5], "x_nsdw": [3.5, 3.5], "solve_time_s": [0.1, None],
+                          "iterations": [3, None], "converged": [True, None],
+                          "fallback": [False, None], "solver_status": ["ok", None]})
+    kpis = compute_kpis(model, frame, 120.0, 0.1, 200.0, solver_cpu_s=[0.1])
+    kpis["meta"] = {**kpis["meta"], "controller": "none", "build_s": 0.0, "wall_s": 0.0,
+                    "resumed_from": 0, "model_variant": ""}
+    return {k: _arrow_name(v) for k, v in flatten_kpis(kpis).items()}
+
+
+def _arrow_name(v: Any) -> str:
+    if isinstance(v, bool | np.bool_):
+        return "bool"
+    if isinstance(v, int | np.integer):
+        return "int64"
+    if isinstance(v, float | np.floating):
+        return "float64"
+    return "string"
+
+
+def _settings_types() -> dict[str, str]:
+    from ghmpc.control.runner import RunSettings
+
+    out = {}
+    for f in fields(RunSettings):
+        t = str(f.type)
+        out[f.name] = ("bool" if t.startswith("bool") else "int64" if t.startswith("int")
+                       else "float64" if "float" in t else "string")
+    return out
+
+
+def kpi_schema(extra: Mapping[str, Any] = ()) -> Any:  # type: ignore[assignment]
+    """The Arrow schema of a KPI file: scenario settings, bookkeeping, KPIs, then ``extra``."""
+    import pyarrow as pa
+
+    types = {"string": pa.string(), "int64": pa.int64(), "float64": pa.float64(), "bool": pa.bool_()}
+    cols = {**_settings_types(), **_FIXED_COLUMNS, **kpi_template()}
+    for k, v in dict(extra).items():
+        cols.setdefault(k, _arrow_name(v))
+    return pa.schema([(k, types[t]) for k, t in cols.items()])
+
+
+def _row_value(v: Any) -> Any:
+    if isinstance(v, float | np.floating) and not math.isfinite(float(v)):
+        return None
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def write_kpi_row(path: Path, row: Mapping[str, Any]) -> Path:
+    """Write one scenario's row as a Parquet file (temporary file + rename)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    schema = kpi_schema({k: v for k, v in row.items() if v is not None})
+    clean = {k: _row_value(row.get(k)) for k in schema.names}
+    for name in schema.names:  # a value of the wrong kind (e.g. 3 in a float column) is cast
+        typ = schema.field(name).type
+        v = clean[name]
+        if v is None:
+            continue
+        if pa.types.is_floating(typ) and isinstance(v, int | bool):
+            clean[name] = float(v)
+        elif pa.types.is_string(typ) and not isinstance(v, str):
+            clean[name] = json.dumps(v, default=str) if isinstance(v, Mapping | list) else str(v)
+        elif pa.types.is_integer(typ) and isinstance(v, float):
+            clean[name] = int(v) if v.is_integer() else None
+    table = pa.Table.from_pylist([clean], schema=schema)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    pq.write_table(table, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def load_kpis(out: str | Path) -> pd.DataFrame:
+    """All KPI rows of a sweep folder (``out/kpis/*.parquet``) as one frame (columns unioned)."""
+    files = sorted((Path(out) / "kpis").glob("*.parquet"))
+    if not files:
+        return pd.DataFrame(columns=list(kpi_schema().names))
+    frames = [pd.read_parquet(f) for f in files]
+    return pd.concat(frames, ignore_index=True, sort=False)
+
+
+def query_kpis(out: str | Path, sql: str = "SELECT * FROM kpis") -> pd.DataFrame:
+    """Run ``sql`` with DuckDB over the KPI files of a sweep folder, exposed as view ``kpis``."""
+    import duckdb
+
+    pattern = str(Path(out) / "kpis" / "*.parquet").replace("'", "''")
+    con = duckdb.connect()
+    try:
+        con.execute(f"CREATE VIEW kpis AS SELECT * FROM read_parquet('{pattern}', union_by_name = true)")
+        return con.execute(sql).df()
+    finally:
+        con.close()
+
+
+# ============================================================================ the sweep
+def run_sweep_scenario(settings: dict[str, Any], scenario: str, *, trajectories: bool = False,
+                       run_dir: str | None = None, attempt: int = 1) -> dict[str, Any]:
+    """Run one sweep scenario (on a worker); never raises: failures come back as a row.
+
+    Returns ``{"row": {...}, "trajectory": DataFrame | None}``.
+    """
+    from ghmpc.control.runner import RunSettings, run_scenario
+
+    started = _now()
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {**settings, "scenario_id": scenario, "attempt": attempt,
+                           "started": started, "worker": _worker_name()}
+    row["season"] = season_of(settings.get("start") or "2024-10-11")
+    row["label"] = _label(settings)
+    traj = None
+    try:
+        s = RunSettings.from_dict(settings)
+        if run_dir is not None:
+            summary = run_in_folder(settings, run_dir, resume=True)
+            kpis, sources, site = summary["kpis"], summary["sources"], summary.get("site")
+            if trajectories:
+                traj = pd.read_parquet(Path(run_dir) / "trajectory.parquet")
+        else:
+            run = run_scenario(s, None)
+            kpis, sources, site = run.kpis, run.sources, run.weather.location.name
+            if trajectories:
+                traj = run.result.frame
+        row.update(flatten_kpis(kpis))
+        row.update(status=STATUS_OK, error=None, error_type=None, site=site,
+                   sources_json=json.dumps(sources, default=str))
+    except Exception as exc:  # noqa: BLE001 - a failed scenario is data, not a crash
+        row.update(status=STATUS_FAILED, error=_error_text(exc), error_type=type(exc).__name__)
+    row["finished"] = _now()
+    row["wall_s"] = time.perf_counter() - t0
+    return {"row": row, "trajectory": traj}
+
+
+def _worker_name() -> str:
+    try:
+        from distributed import get_worker
+
+        return str(get_worker().name)
+    except (ImportError, ValueError):
+        return f"pid {os.getpid()}"
+
+
+def _label(settings: Mapping[str, Any]) -> str:
+    if settings.get("place"):
+        return str(settings["place"])
+    if settings.get("weather_file"):
+        return Path(str(settings["weather_file"])).stem
+    if settings.get("latitude") is not None:
+        return f"{settings['latitude']:g}, {settings['longitude']:g}"
+    return "offline default"
+
+
+@dataclass
+class SweepResult:
+    out: Path
+    total: int
+    ran: list[str]
+    skipped: list[str]
+    failed: list[str]
+    wall_s: float
+    frame: pd.DataFrame
+    report: Path
+
+
+def existing_status(out: str | Path) -> dict[str, tuple[str, int]]:
+    """``scenario_id -> (status, attempt)`` of the KPI files already in ``out/kpis``."""
+    import pyarrow.parquet as pq
+
+    status: dict[str, tuple[str, int]] = {}
+    for f in sorted((Path(out) / "kpis").glob("*.parquet")):
+        try:
+            t = pq.read_table(f, columns=["scenario_id", "status", "attempt"]).to_pylist()
+        except (OSError, ValueError, KeyError) as exc:  # a damaged file: run the scenario again
+            log.warning("ignoring unreadable KPI file %s: %s", f, exc)
+            continue
+        for r in t:
+            status[str(r["scenario_id"])] = (str(r["status"]), int(r["attempt"] or 0))
+    return status
+
+
+def run_sweep(config: SweepConfig, out: str | Path, *, scheduler: str | None = None,
+              workers: int = 2, retry_failed: bool = False, trajectories: bool | None = None,
+              keep_runs: bool = False, processes: bool = True, command: str = "",
+              on_result: Callable[[dict[str, Any]], None] | None = None) -> SweepResult:
+    """Run every scenario of ``config`` not yet stored as ``ok`` in ``out``.
+
+    Writes ``out/kpis/<id>.parquet`` as each scenario finishes (``out/trajectories/<id>.parquet``
+    with ``trajectories``; full run folders ``out/runs/<id>/`` with ``keep_runs``, which need a
+    filesystem shared with the workers), then ``out/kpis.parquet`` (all rows), ``summary.png``,
+    ``scenarios.json``, the config copy and ``report.md``.
+    """
+    out = Path(out)
+    t0 = time.perf_counter()
+    scenarios = config.scenarios()
+    want_traj = config.trajectories if trajectories is None else trajectories
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "sweep.toml").write_text(config.text or json.dumps({"base": config.base, "grid": config.grid}))
+    (out / "scenarios.json").write_text(json.dumps(
+        {sid: {"grid": values, "settings": s.to_dict()} for sid, s, values in scenarios},
+        indent=2, default=str))
+    done = existing_status(out)
+    tasks: list[Task] = []
+    skipped: list[str] = []
+    for sid, s, _values in scenarios:
+        status, attempt = done.get(sid, ("", 0))
+        if status == STATUS_OK or (status == STATUS_FAILED and not retry_failed):
+            skipped.append(sid)
+            continue
+        kwargs: dict[str, Any] = {"settings": s.to_dict(), "scenario": sid,
+                                  "trajectories": want_traj, "attempt": attempt + 1}
+        if keep_runs:
+            kwargs["run_dir"] = str((out / "runs" / sid).resolve())
+        # longest first: NMPC, then by length
+        prio = int(s.n_steps * (s.horizon if s.controller == "nempc" else 1))
+        tasks.append(Task(f"scenario-{sid}", run_sweep_scenario, kwargs, prio))
+    ran: list[str] = []
+    failed: list[str] = []
+
+    def store(o: Outcome) -> None:
+        sid = o.task.kwargs["scenario"]
+        if o.ok:
+            row, traj = o.value["row"], o.value["trajectory"]
+        else:  # the task itself died (e.g. a lost worker): record it like a failure
+            row = {**o.task.kwargs["settings"], "scenario_id": sid, "status": STATUS_FAILED,
+                   "error": o.error, "error_type": o.error_type, "attempt": o.task.kwargs["attempt"],
+                   "finished": _now(), "season": season_of(o.task.kwargs["settings"]["start"]),
+                   "label": _label(o.task.kwargs["settings"])}
+            traj = None
+        if traj is not None:
+            tr = traj.copy()
+            tr.insert(0, "scenario_id", sid)
+            tdir = out / "trajectories"
+            tdir.mkdir(exist_ok=True)
+            tmp = tdir / f".{sid}.parquet.tmp"
+            tr.to_parquet(tmp, index=False)
+            os.replace(tmp, tdir / f"{sid}.parquet")
+        write_kpi_row(out / "kpis" / f"{sid}.parquet", row)
+        ran.append(sid)
+        if row["status"] != STATUS_OK:
+            failed.append(sid)
+        if on_result is not None:
+            on_result(row)
+
+    execute(tasks, workers=workers, scheduler=scheduler, processes=processes, on_result=store)
+    frame = load_kpis(out)
+    wanted = {sid for sid, _, _ in scenarios}
+    frame = frame[frame["scenario_id"].isin(wanted)].reset_index(drop=True)
+    frame.to_parquet(out / "kpis.parquet", index=False)
+    wall = time.perf_counter() - t0
+    from ghmpc.experiments.report import write_report
+
+    fig = plot_summary(frame, out / "summary.png")
+    report = write_report(out / "report.md", sweep_report_lines(
+        config, frame, out, command=command, ran=ran, skipped=skipped, wall_s=wall,
+        workers=workers, scheduler=scheduler, figure=fig))
+    return SweepResult(out, len(scenarios), ran, skipped, failed, wall, frame, report)
+
+
+def plot_summary(frame: pd.DataFrame, path: Path) -> Path | None:
+    """Profit and emissions per place and season (mean over the other keys), one bar each."""
+    ok = frame[frame["status"] == STATUS_OK] if len(frame) else frame
+    if ok.empty:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    seasons = [s for s in ("winter", "spring", "summer", "autumn") if s in set(ok["season"])]
+    labels = sorted(set(ok["label"]))
+    controllers = sorted(set(ok["controller"]))
+    fig, axes = plt.subplots(2, len(controllers), figsize=(max(6, 4.5 * len(controllers)), 7),
+                             squeeze=False, sharey="row")
+    width = 0.8 / max(1, len(seasons))
+    for j, ctrl in enumerate(controllers):
+        sub = ok[ok["controller"] == ctrl]
+        for i, (col, ylabel) in enumerate((("eur_total", "profit (Total) [EUR]"),
+                                           ("emissions_total_kg", "emissions [kg CO2e]"))):
+            ax = axes[i][j]
+            for k, season in enumerate(seasons):
+                vals = [sub[(sub["label"] == lab) & (sub["season"] == season)][col].mean()
+                        for lab in labels]
+                xs = np.arange(len(labels)) + (k - (len(seasons) - 1) / 2) * width
+                ax.bar(xs, vals, width, label=season)
+            ax.set_xticks(np.arange(len(labels)), labels, rotation=30, ha="right", fontsize=8)
+            ax.axhline(0, color="k", lw=0.5)
+            if j == 0:
+                ax.set_ylabel(ylabel)
+            if i == 0:
+                ax.set_title(f"controller: {ctrl}")
+    axes[0][0].legend(fontsize=8, title="start season")
+    fig.suptitle("sweep summary: mean over the other grid keys")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def sweep_report_lines(config: SweepConfig, frame: pd.DataFrame, out: Path, *, command: str,
+                       ran: Sequence[str], skipped: Sequence[str], wall_s: float, workers: int,
+                       scheduler: str | None, figure: Path | None) -> list[str]:
+    from ghmpc.control.kpi import to_markdown
+    from ghmpc.experiments.report import header_lines, sources_lines
+
+    n_ok = int((frame["status"] == STATUS_OK).sum()) if len(frame) else 0
+    n_failed = int((frame["status"] == STATUS_FAILED).sum()) if len(frame) else 0
+    if scheduler:
+        where = f"existing cluster {scheduler}"
+    else:
+        where = f"LocalCluster, {workers} worker processes x 1 thread" if workers else "serial"
+    lines = header_lines(
+        f"ghmpc sweep: {config.name}", command or f"ghmpc sweep --config {config.source} --out {out}",
+        [f"* {len(frame)} scenarios in the dataset: {n_ok} ok, {n_failed} failed; this call ran "
+         f"{len(ran)} and skipped {len(skipped)} already stored",
+         f"* executed on: {where}; wall time of this call {wall_s:.1f} s",
+         "* grid: " + ", ".join(f"{k} ({len(v)})" for k, v in config.grid.items()),
+         ])
+    if config.description:
+        lines += [config.description, ""]
+    lines += ["## Configuration", "", "```toml", (config.text or "").strip(), "```", ""]
+    ok = frame[frame["status"] == STATUS_OK] if len(frame) else frame
+    if not ok.empty:
+        lines += ["## Mean profit (Total, EUR) per place and start season", ""]
+        pivot = ok.pivot_table(index="label", columns="season", values="eur_total", aggfunc="mean")
+        pivot.index.name = "place"
+        lines += [to_markdown(pivot), "## Mean emissions (kg CO2e) per place and start season", ""]
+        pivot = ok.pivot_table(index="label", columns="season", values="emissions_total_kg",
+                               aggfunc="mean")
+        pivot.index.name = "place"
+        lines += [to_markdown(pivot)]
+    if figure is not None:
+        lines += [f"![summary]({figure.name})", ""]
+    bad = frame[frame["status"] != STATUS_OK] if len(frame) else frame
+    if not bad.empty:
+        lines += ["## Failed scenarios", "", "Rerun with `--retry-failed` to try them again.", ""]
+        for _, r in bad.iterrows():
+            first = str(r.get("error") or "").splitlines()[0][:300] if r.get("error") else ""
+            lines.append(f"* `{r['scenario_id']}` ({r.get('label')}, {r.get('start')}, "
+                         f"{r.get('controller')}), attempt {r.get('attempt')}: {first}")
+        lines.append("")
+    lines += [
+        "## Querying the results", "",
+        "```python",
+        "import duckdb, pandas as pd",
+        f"duckdb.sql(\"SELECT label, season, controller, eur_total FROM read_parquet('{out}/kpis/*.parquet', "
+        "union_by_name = true) WHERE status = 'ok'\")",
+        f"pd.read_parquet('{out}/kpis.parquet')   # all rows, rewritten at the end of each call",
+        "```", "",
+    ]
+    srcs = [json.loads(s) for s in ok.get("sources_json", pd.Series(dtype=str)).dropna()] if not ok.empty else []
+    lines += sources_lines(srcs)
+    return lines
+
+
+__all__ = [
+    "ConfigError", "Outcome", "SweepConfig", "SweepResult", "Task", "config_from_dict",
+    "dask_client", "execute", "expand", "flatten_kpis", "folder_result", "kpi_schema", "load_config",
+    "load_kpis", "query_kpis", "run_in_folder", "run_sweep", "run_sweep_scenario",
+    "run_with_variant", "scenario_id", "season_of", "variant_from_name", "write_kpi_row",
+]
