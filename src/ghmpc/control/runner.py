@@ -39,6 +39,9 @@ class RunSettings:
     horizon: int = 30
     start: str = "2024-10-11T00:00:00Z"
     variant: str = "corrected"
+    #: comma-separated correction switches turned on on top of ``variant`` (an ablation),
+    #: e.g. ``"reciprocal_radiation"`` with ``variant="faithful"``
+    corrections: str = ""
     co2_cost: bool = True
     solver: str = "ipopt"
     transcription: str = "multiple_shooting"
@@ -115,8 +118,25 @@ class ScenarioRun:
     build_s: float = 0.0
 
 
-def build_model(s: RunSettings) -> GreenhouseModel:
+def model_variant(s: RunSettings):  # type: ignore[no-untyped-def]
+    """The settings' model variant, with ``corrections`` switched on."""
+    from dataclasses import replace
+
+    from ghmpc.model.parameters import CORRECTED, CORRECTION_ITEMS
+
     v = variant_by_name(s.variant)
+    names = [c.strip() for c in s.corrections.split(",") if c.strip()]
+    for name in names:
+        if name not in CORRECTION_ITEMS:
+            raise ParameterError("corrections", name, f"switch names from {sorted(CORRECTION_ITEMS)}")
+    if names:
+        v = replace(v, name=f"{v.name}+{'+'.join(names)}",
+                    **{n: getattr(CORRECTED, n) for n in names})
+    return v
+
+
+def build_model(s: RunSettings) -> GreenhouseModel:
+    v = model_variant(s)
     geo = make_geometry(s.shape, length=s.length, width=s.width, wall_height=s.wall_height,
                         roof_tilt=s.roof_tilt, azimuth=s.azimuth, faithful=not v.true_geometry)
     return GreenhouseModel(geometry=geo, variant=v)

@@ -177,22 +177,17 @@ def greenhouse_rhs(x: Any, a: Any, d: Any, ctx: ModelContext) -> tuple[list[Any]
             w_free = _step(ca.log(nu_g / (nu_r + 1e-12)), W_REGIME)
             nu = w_free * nu_g + (1 - w_free) * nu_r
             sh = nu * (w_free * k.lewis**0.25 + (1 - w_free) * k.lewis**0.33)
-            q_v = area * nu * k.lam * (t1 - t2) / dchar
-            q_p = None
-            if c is not None:
-                q_p = (area * k.h_fg / (rho_i * k.c_air) * sh / k.lewis * k.lam / dchar
-                       * (c - saturation_vapour_density(t2)))
-            return q_v, q_p, nu
-        nu_g = ca.if_else(gr < 1e5, 0.5 * gr**0.25, 0.13 * gr**0.33)
-        nu_r = ca.if_else(re < 2e4, 0.6 * re**0.5, 0.032 * re**0.8)
-        free = nu_g > nu_r
-        if smooth:
-            nu = ca.if_else(free, nu_g, nu_r)
-            sh = ca.if_else(free, nu * k.lewis**0.25, nu * k.lewis**0.33)
         else:
-            # the reference's selection, whose derivative carries 0·∞ = NaN (SPEC §8 G)
-            nu = free * nu_g + (1 - free) * nu_r
-            sh = nu * (free * k.lewis**0.25 + (1 - free) * k.lewis**0.33)
+            nu_g = ca.if_else(gr < 1e5, 0.5 * gr**0.25, 0.13 * gr**0.33)
+            nu_r = ca.if_else(re < 2e4, 0.6 * re**0.5, 0.032 * re**0.8)
+            free = nu_g > nu_r
+            if smooth:
+                nu = ca.if_else(free, nu_g, nu_r)
+                sh = ca.if_else(free, nu * k.lewis**0.25, nu * k.lewis**0.33)
+            else:
+                # the reference's selection, whose derivative carries 0·∞ = NaN (SPEC §8 G)
+                nu = free * nu_g + (1 - free) * nu_r
+                sh = nu * (free * k.lewis**0.25 + (1 - free) * k.lewis**0.33)
         q_v = area * nu * k.lam * (t1 - t2) / dchar
         q_p = None
         if c is not None:
