@@ -83,15 +83,64 @@ def variant_from_name(name: str):  # type: ignore[no-untyped-def]
     return variant_by_name(name)
 
 
+#: Smallest wind fed to a model without the C1 fixes, in the unit it is fed in (km/h for the
+#: faithful variant): with exactly zero wind the faithful leakage term has a NaN Jacobian (SPEC §7
+#: C1 c) and CVODES fails. 0.1 is the resolution of the Open-Meteo wind the reference reads, i.e.
+#: the smallest non-zero value it could be given. Calm hours are ~10 % of the offline default.
+CALM_WIND_FLOOR = 0.1
+
+
+def run_settings(settings: Any, out: str | Path | None = None, *, model_variant: str | None = None,
+                 wind_floor: float | str | None = "auto", resume: bool = False,
+                 progress: Callable[[int, int], None] | None = None, chunk_steps: int = 360) -> Any:
+    """Run one scenario; the official :func:`~ghmpc.control.runner.run_scenario` when it can.
+
+    ``model_variant`` (``faithful+<switch>``) overrides ``settings.variant``; ``wind_floor="auto"``
+    floors the wind at :data:`CALM_WIND_FLOOR` for a variant without ``smooth_numerics``. Either
+    goes through :func:`run_with_variant`; otherwise ``run_scenario`` runs unchanged.
+    """
+    from ghmpc.control.runner import run_scenario
+
+    variant = variant_from_name(model_variant or settings.variant)
+    floor = (None if variant.smooth_numerics else CALM_WIND_FLOOR) if wind_floor == "auto" else wind_floor
+    if model_variant is None and floor is None:
+        return run_scenario(settings, out, resume=resume, progress=progress, chunk_steps=chunk_steps)
+    return run_with_variant(settings, variant, out, resume=resume, progress=progress,
+                            chunk_steps=chunk_steps, wind_floor=floor)
+
+
+def run_key_of(settings: Mapping[str, Any], model_variant: str | None,
+               wind_floor: float | None) -> dict[str, Any]:
+    """The closed loop's resume key: the settings, plus what :func:`run_with_variant` adds."""
+    if model_variant is None and wind_floor is None:
+        return dict(settings)
+    return {**settings, "model_variant": model_variant or settings["variant"], "wind_floor": wind_floor}
+
+
+def floor_wind(weather: Any, floor: float) -> int:
+    """Raise the wind disturbance of ``weather`` to at least ``floor`` in place; returns how many
+    grid points were raised."""
+    wind = weather.disturbances["wind"].to_numpy(float)
+    calm = wind < floor
+    if calm.any():
+        weather.disturbances.loc[calm, "wind"] = floor
+        weather.notes.append(
+            f"wind raised to {floor:g} (in the unit fed to the model) at {int(calm.sum())} of "
+            f"{len(wind)} grid points: the {weather.sources.get('disturbances', {}).get('wind_unit_fed', '')} "
+            "wind of a model without the C1 fixes has a NaN Jacobian at exactly zero (SPEC §7 C1 c)")
+    return int(calm.sum())
+
+
 def run_with_variant(settings: Any, variant: Any, out: str | Path | None = None, *,
                      resume: bool = False, progress: Callable[[int, int], None] | None = None,
-                     chunk_steps: int = 360) -> Any:
+                     chunk_steps: int = 360, wind_floor: float | None = None) -> Any:
     """:func:`~ghmpc.control.runner.run_scenario` with the model built from ``variant``.
 
     ``RunSettings.variant`` names only ``faithful`` and ``corrected``; this runs the same
     pipeline (weather, prices, carbon intensity, controller, closed loop, KPIs, files) for any
-    :class:`~ghmpc.model.parameters.Variant`. ``settings.variant`` is kept for labels; the
-    variant's name is recorded in ``kpis["meta"]["model_variant"]`` and in the resume key.
+    :class:`~ghmpc.model.parameters.Variant`, optionally with the wind floored at ``wind_floor``
+    (:func:`floor_wind`). ``settings.variant`` is kept for labels; the variant's name and the
+    floor are recorded in ``kpis["meta"]`` and in the resume key.
     """
     from ghmpc.control import runner
     from ghmpc.control.closed_loop import Series, run_closed_loop
@@ -114,6 +163,7 @@ def run_with_variant(settings: Any, variant: Any, out: str | Path | None = None,
     weather = prepare_weather(model, parse_start(s.start), n + s.horizon + 1, s.dt,
                               weather_file=s.weather_file, location=location, place=s.place,
                               offline=s.offline)
+    calm = floor_wind(weather, wind_floor) if wind_floor is not None else 0
     price, ci, econ_sources = runner.economic_series(s, weather)
     series = Series(weather.times, weather.matrix(), price, ci)
     t0 = time.perf_counter()
@@ -122,7 +172,7 @@ def run_with_variant(settings: Any, variant: Any, out: str | Path | None = None,
     x0 = initial_state(model, weather, np.zeros(N_U), s.dt, seed_fresh_weight=s.seed_weight)
     result = run_closed_loop(model, controller, series, series, n, x0, s.dt, u0=np.zeros(N_U),
                              out_dir=out, resume=resume, chunk_steps=chunk_steps,
-                             run_key={**s.to_dict(), "model_variant": variant.name},
+                             run_key=run_key_of(s.to_dict(), variant.name, wind_floor),
                              progress=progress)
     frame = result.frame
     cpu = frame["cpu_time_s"].to_numpy(float)[:n] if s.controller == "nempc" else None
@@ -131,7 +181,8 @@ def run_with_variant(settings: Any, variant: Any, out: str | Path | None = None,
                         seed_dry_weight=model.x0(s.seed_weight)[9:11])
     kpis["meta"] = {**kpis.get("meta", {}), "controller": s.controller, "build_s": build_s,
                     "wall_s": result.wall_s, "resumed_from": result.resumed_from,
-                    "model_variant": variant.name}
+                    "model_variant": variant.name, "wind_floor": wind_floor,
+                    "calm_grid_points": calm}
     run = runner.ScenarioRun(s, model, weather, result, kpis, {**weather.sources, **econ_sources},
                              build_s)
     if out is not None:
@@ -145,6 +196,7 @@ def _same_json(a: Any, b: Any) -> bool:
 
 def folder_result(out: str | Path, settings: Mapping[str, Any],
                   model_variant: str | None = None) -> dict[str, Any] | None:
+    # the folder's experiment.json records model_variant as given (None: settings["variant"])
     """The stored summary of a finished run in ``out`` with these settings, or None."""
     out = Path(out)
     done = out / "experiment.json"
@@ -185,7 +237,7 @@ def run_in_folder(settings: Mapping[str, Any], out: str | Path, *, model_variant
     ``{"out", "settings", "model_variant", "kpis", "sources", "notes", "wall_s", "skipped",
     "finished"}``.
     """
-    from ghmpc.control.runner import RunSettings, run_scenario
+    from ghmpc.control.runner import RunSettings
     from ghmpc.experiments.report import clean_json, json_default
 
     s = RunSettings.from_dict(dict(settings))
@@ -195,7 +247,10 @@ def run_in_folder(settings: Mapping[str, Any], out: str | Path, *, model_variant
         stored = folder_result(out, sdict, model_variant)
         if stored is not None:
             return stored
-    run_key = sdict if model_variant is None else {**sdict, "model_variant": model_variant}
+    variant = variant_from_name(model_variant or s.variant)
+    floor = None if variant.smooth_numerics else CALM_WIND_FLOOR
+    run_key = run_key_of(sdict, None if model_variant is None and floor is None else variant.name,
+                         floor)
     can_resume = False
     if resume and (out / "run.json").is_file():
         try:
@@ -206,15 +261,12 @@ def run_in_folder(settings: Mapping[str, Any], out: str | Path, *, model_variant
     (out / "experiment.json").unlink(missing_ok=True)
     t0 = time.perf_counter()
     progress = _progress_writer(out / "progress.json")
-    if model_variant is None:
-        run = run_scenario(s, out, resume=can_resume, progress=progress, chunk_steps=chunk_steps)
-    else:
-        run = run_with_variant(s, variant_from_name(model_variant), out, resume=can_resume,
-                               progress=progress, chunk_steps=chunk_steps)
+    run = run_settings(s, out, model_variant=model_variant, wind_floor=floor, resume=can_resume,
+                       progress=progress, chunk_steps=chunk_steps)
     info = {
         "out": str(out), "settings": sdict, "model_variant": model_variant,
         "notes": list(run.weather.notes), "wall_s": time.perf_counter() - t0,
-        "finished": _now(), "site": run.weather.location.name,
+        "finished": _now(), "site": run.weather.location.name, "wind_floor": floor,
     }
     (out / "experiment.json").write_text(json.dumps(clean_json(info), indent=2, default=json_default))
     return clean_json({**info, "kpis": run.kpis, "sources": run.sources, "skipped": False})
@@ -603,7 +655,7 @@ def run_sweep_scenario(settings: dict[str, Any], scenario: str, *, trajectories:
 
     Returns ``{"row": {...}, "trajectory": DataFrame | None}``.
     """
-    from ghmpc.control.runner import RunSettings, run_scenario
+    from ghmpc.control.runner import RunSettings
 
     started = _now()
     t0 = time.perf_counter()
@@ -620,7 +672,7 @@ def run_sweep_scenario(settings: dict[str, Any], scenario: str, *, trajectories:
             if trajectories:
                 traj = pd.read_parquet(Path(run_dir) / "trajectory.parquet")
         else:
-            run = run_scenario(s, None)
+            run = run_settings(s, None)
             kpis, sources, site = run.kpis, run.sources, run.weather.location.name
             if trajectories:
                 traj = run.result.frame
@@ -856,8 +908,8 @@ def sweep_report_lines(config: SweepConfig, frame: pd.DataFrame, out: Path, *, c
 
 
 __all__ = [
-    "ConfigError", "Outcome", "SweepConfig", "SweepResult", "Task", "config_from_dict",
+    "CALM_WIND_FLOOR", "ConfigError", "floor_wind", "Outcome", "SweepConfig", "SweepResult", "Task", "config_from_dict",
     "dask_client", "execute", "expand", "flatten_kpis", "folder_result", "kpi_schema", "load_config",
-    "load_kpis", "query_kpis", "run_in_folder", "run_sweep", "run_sweep_scenario",
+    "load_kpis", "query_kpis", "run_in_folder", "run_settings", "run_sweep", "run_sweep_scenario",
     "run_with_variant", "scenario_id", "season_of", "variant_from_name", "write_kpi_row",
 ]

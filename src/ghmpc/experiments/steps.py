@@ -1,0 +1,279 @@
+"""The paper's step-response experiment (SPEC §9.1): open loop, one actuator at a time.
+
+The climate is spun up with every actuator off (25 h at the first weather row, the crop
+frozen), then at t = 0 one actuator jumps to 100 % and stays there — ventilation, heating,
+humidification or CO2 enrichment — or nothing changes ("no step"). The structural (SDW) and
+non-structural (NSDW) dry weights are compared with the no-step run. The paper's qualitative
+claims are checked with explicit thresholds (:data:`CLAIM_THRESHOLDS`), in each model variant.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ghmpc.errors import ParameterError
+from ghmpc.experiments.report import (
+    clean_json,
+    header_lines,
+    json_default,
+    sources_lines,
+    write_report,
+)
+
+#: Step name -> constant inputs [%] (fan, heater, humidifier, CO2 generator).
+STEPS: dict[str, tuple[float, float, float, float]] = {
+    "no step": (0.0, 0.0, 0.0, 0.0),
+    "ventilation": (100.0, 0.0, 0.0, 0.0),
+    "heating": (0.0, 100.0, 0.0, 0.0),
+    "humidification": (0.0, 0.0, 100.0, 0.0),
+    "co2": (0.0, 0.0, 0.0, 100.0),
+}
+#: Thresholds of the claim checks, as fractions of the no-step growth over the run.
+CLAIM_THRESHOLDS: dict[str, float] = {
+    "barely": 0.10,  # |change of total dry-weight growth| below 10 % of the no-step growth
+    "faster_conversion": 0.10,  # SDW growth at least 10 % above no step
+    "unchanged_nsdw": 0.10,  # |change of NSDW build-up| below 10 % of the no-step build-up
+    "strong": 0.25,  # NSDW growth at least 25 % above no step
+}
+
+
+@dataclass
+class StepsResult:
+    out: Path
+    frames: dict[str, dict[str, pd.DataFrame]]  # variant -> step -> trajectory
+    growth: pd.DataFrame
+    claims: list[dict[str, Any]]
+    report: Path
+
+
+def simulate_steps(variant: str, *, days: float = 1.0, dt: float = 120.0,
+                   start: str = "2024-10-11T00:00:00Z", weather_file: str | None = None,
+                   place: str | None = None, offline: bool = True,
+                   seed_weight: float = 50.0) -> tuple[dict[str, pd.DataFrame], Any]:
+    """Trajectories of every :data:`STEPS` entry in one variant (same weather, same spin-up).
+
+    A variant without the C1 fixes gets the calm-wind floor
+    (:data:`~ghmpc.experiments.sweep.CALM_WIND_FLOOR`), noted in the weather's notes.
+
+    Returns ``(step -> trajectory frame, weather input)``.
+    """
+    from ghmpc.experiments.sweep import CALM_WIND_FLOOR, floor_wind, variant_from_name
+    from ghmpc.model import GreenhouseModel, make_geometry
+    from ghmpc.sim.openloop import initial_state
+    from ghmpc.sim.scenario import parse_start, prepare_weather
+    from ghmpc.sim.simulator import PlantSimulator, trajectory_frame
+
+    if not 0 < days <= 366:
+        raise ParameterError("days", days, "a value in (0, 366] days")
+    v = variant_from_name(variant)
+    model = GreenhouseModel(geometry=make_geometry("gable", faithful=not v.true_geometry), variant=v)
+    n = max(1, int(round(days * 86400 / dt)))
+    weather = prepare_weather(model, parse_start(start), n, dt, weather_file=weather_file,
+                              place=place, offline=offline)
+    if not v.smooth_numerics:
+        floor_wind(weather, CALM_WIND_FLOOR)
+    D = weather.matrix()
+    x0 = initial_state(model, weather, np.zeros(4), dt, seed_fresh_weight=seed_weight)
+    sim = PlantSimulator(model, dt, rtol=1e-7, atol=1e-7)
+    frames = {}
+    for name, u in STEPS.items():
+        U = np.tile(np.asarray(u, float), (n, 1))
+        X = sim.run(x0, U, D[:n])
+        frames[name] = trajectory_frame(model, weather.times[: n + 1], X, U, D[: n + 1])
+    return frames, weather
+
+
+def growth_table(frames: Mapping[str, Mapping[str, pd.DataFrame]]) -> pd.DataFrame:
+    """Per variant and step: final SDW/NSDW, growth over the run, and differences to no step.
+
+    Differences ``d_*`` are in g m⁻²; ``d_*_pct`` relative to the no-step growth of that pool.
+    """
+    rows = []
+    for variant, by_step in frames.items():
+        ref = by_step["no step"]
+        g_ref = _growth(ref)
+        for step, f in by_step.items():
+            g = _growth(f)
+            row: dict[str, Any] = {"variant": variant, "step": step,
+                                   "sdw_end": float(f["x_sdw"].iloc[-1]),
+                                   "nsdw_end": float(f["x_nsdw"].iloc[-1]),
+                                   "sdw_growth": g["sdw"], "nsdw_growth": g["nsdw"],
+                                   "dw_growth": g["dw"]}
+            for pool in ("sdw", "nsdw", "dw"):
+                d = g[pool] - g_ref[pool]
+                row[f"d_{pool}"] = d
+                row[f"d_{pool}_pct"] = 100.0 * d / abs(g_ref[pool]) if abs(g_ref[pool]) > 1e-9 else math.nan
+            row.update(t_air_mean=float(f["t_air"].mean()), t_air_max=float(f["t_air"].max()),
+                       co2_ppm_mean=float(f["co2_ppm"].mean()), rh_mean=float(f["rh"].mean()))
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _growth(f: pd.DataFrame) -> dict[str, float]:
+    sdw = float(f["x_sdw"].iloc[-1] - f["x_sdw"].iloc[0])
+    nsdw = float(f["x_nsdw"].iloc[-1] - f["x_nsdw"].iloc[0])
+    return {"sdw": sdw, "nsdw": nsdw, "dw": sdw + nsdw}
+
+
+def check_claims(growth: pd.DataFrame) -> list[dict[str, Any]]:
+    """The paper's four qualitative claims, judged per variant with :data:`CLAIM_THRESHOLDS`.
+
+    * ventilation and humidification barely change growth: ``|d_dw| <= barely x`` no-step growth;
+    * heating speeds NSDW -> SDW conversion (SDW growth >= +10 %) without changing total NSDW
+      build-up — read as the assimilate made, NSDW + SDW growth, within ±10 %; both: "yes", one:
+      "partly";
+    * CO2 enrichment strongly increases NSDW: NSDW growth >= +25 %.
+    """
+    th = CLAIM_THRESHOLDS
+    out = []
+    for variant, g in growth.groupby("variant", sort=False):
+        by = g.set_index("step")
+
+        def pct(step: str, col: str, by: pd.DataFrame = by) -> float:
+            return float(by.loc[step, f"{col}_pct"]) if step in by.index else math.nan
+
+        for step, text in (("ventilation", "ventilation barely changes growth"),
+                           ("humidification", "humidification barely changes growth")):
+            p = pct(step, "d_dw")
+            ok = abs(p) <= 100 * th["barely"] if math.isfinite(p) else None
+            out.append(_claim(variant, text, ok,
+                              f"total dry-weight growth {p:+.1f} % vs no step "
+                              f"(threshold ±{100 * th['barely']:.0f} %)"))
+        p_sdw, p_dw = pct("heating", "d_sdw"), pct("heating", "d_dw")
+        faster = p_sdw >= 100 * th["faster_conversion"] if math.isfinite(p_sdw) else None
+        same = abs(p_dw) <= 100 * th["unchanged_nsdw"] if math.isfinite(p_dw) else None
+        verdict = None if faster is None or same is None else (
+            "yes" if faster and same else "partly" if faster or same else "no")
+        out.append({"variant": variant,
+                    "claim": "heating speeds NSDW→SDW conversion without changing total NSDW build-up",
+                    "holds": verdict == "yes", "verdict": verdict or "n/a",
+                    "evidence": f"SDW growth {p_sdw:+.1f} % (needs ≥ +{100 * th['faster_conversion']:.0f} %), "
+                                f"assimilate made (SDW + NSDW growth) {p_dw:+.1f} % (needs within "
+                                f"±{100 * th['unchanged_nsdw']:.0f} %), NSDW growth "
+                                f"{pct('heating', 'd_nsdw'):+.1f} %"})
+        p = pct("co2", "d_nsdw")
+        ok = p >= 100 * th["strong"] if math.isfinite(p) else None
+        out.append(_claim(variant, "CO2 enrichment strongly increases NSDW", ok,
+                          f"NSDW growth {p:+.1f} % vs no step (needs ≥ +{100 * th['strong']:.0f} %)"))
+    return out
+
+
+def _claim(variant: str, text: str, ok: bool | None, evidence: str) -> dict[str, Any]:
+    return {"variant": variant, "claim": text, "holds": bool(ok),
+            "verdict": "n/a" if ok is None else "yes" if ok else "no", "evidence": evidence}
+
+
+def plot_steps(frames: Mapping[str, Mapping[str, pd.DataFrame]], path: Path) -> Path:
+    """SDW and NSDW (and air temperature, CO2) of every step; one row per variant."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    variants = list(frames)
+    fig, axes = plt.subplots(len(variants), 4, figsize=(16, 3.6 * len(variants)), squeeze=False)
+    for i, variant in enumerate(variants):
+        for step, f in frames[variant].items():
+            hours = (pd.to_datetime(f["time"]) - pd.to_datetime(f["time"].iloc[0])).dt.total_seconds() / 3600
+            style = {"color": "k", "lw": 1.6} if step == "no step" else {"lw": 1.0}
+            axes[i][0].plot(hours, f["x_sdw"], label=step, **style)
+            axes[i][1].plot(hours, f["x_nsdw"], label=step, **style)
+            axes[i][2].plot(hours, f["t_air"], label=step, **style)
+            axes[i][3].plot(hours, f["co2_ppm"], label=step, **style)
+        for j, lab in enumerate(("SDW [g/m²]", "NSDW [g/m²]", "air [°C]", "CO2 [ppm]")):
+            axes[i][j].set_ylabel(lab)
+            axes[i][j].set_title(f"{variant}: {lab.split(' ')[0]}", fontsize=10)
+            axes[i][j].set_xlabel("hours after the step")
+        axes[i][3].set_yscale("log")
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle("open-loop steps from off to 100 % (one actuator at a time)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def run_steps(out: str | Path, *, days: float = 1.0, dt: float = 120.0,
+              variants: Sequence[str] = ("faithful", "corrected"),
+              start: str = "2024-10-11T00:00:00Z", weather_file: str | None = None,
+              place: str | None = None, offline: bool = True, seed_weight: float = 50.0,
+              command: str = "") -> StepsResult:
+    """Run the steps in every variant; write ``growth.csv``, ``claims.json``, trajectories
+    (``<variant>/<step>.parquet``), ``steps.png`` and ``report.md``."""
+    import time
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    frames: dict[str, dict[str, pd.DataFrame]] = {}
+    weathers = {}
+    for variant in variants:
+        frames[variant], weathers[variant] = simulate_steps(
+            variant, days=days, dt=dt, start=start, weather_file=weather_file, place=place,
+            offline=offline, seed_weight=seed_weight)
+        (out / variant).mkdir(exist_ok=True)
+        for step, f in frames[variant].items():
+            f.to_parquet(out / variant / f"{step.replace(' ', '_')}.parquet", index=False)
+    wall = time.perf_counter() - t0
+    growth = growth_table(frames)
+    growth.to_csv(out / "growth.csv", index=False)
+    claims = check_claims(growth)
+    (out / "claims.json").write_text(json.dumps(clean_json(claims), indent=2, default=json_default))
+    fig = plot_steps(frames, out / "steps.png")
+    lines = _report_lines(out, growth, claims, fig, days=days, dt=dt, start=start, wall=wall,
+                          command=command, weathers=weathers, seed_weight=seed_weight)
+    report = write_report(out / "report.md", lines)
+    return StepsResult(out, frames, growth, claims, report)
+
+
+def _report_lines(out: Path, growth: pd.DataFrame, claims: Sequence[Mapping[str, Any]], fig: Path, *,
+                  days: float, dt: float, start: str, wall: float, command: str,
+                  weathers: Mapping[str, Any], seed_weight: float) -> list[str]:
+    from ghmpc.control.kpi import to_markdown
+
+    n = max(1, int(round(days * 86400 / dt)))
+    site = next(iter(weathers.values())).location.name if weathers else ""
+    lines = header_lines(
+        "Step responses (open loop)", command or f"ghmpc reproduce steps --out {out}",
+        [f"* {days:g} days from {start} at {dt:g} s ({n} steps); site {site}; seedlings "
+         f"{seed_weight:g} g/m² fresh weight",
+         "* climate spun up 25 h with every actuator off (crop frozen), then one actuator at 100 % "
+         "from t = 0; the plant is integrated with CVODES",
+         f"* wall time {wall:.1f} s"])
+    lines += ["## The paper's claims, checked", "",
+              "| variant | claim | shows it? | evidence |", "|---|---|---|---|"]
+    for c in claims:
+        lines.append(f"| {c['variant']} | {c['claim']} | **{c['verdict']}** | {c['evidence']} |")
+    lines += ["", "Thresholds are ours (the paper states the claims qualitatively): "
+              + ", ".join(f"{k} = {100 * v:.0f} %" for k, v in CLAIM_THRESHOLDS.items())
+              + ", each relative to the no-step growth over the run.", ""]
+    lines += ["## Growth over the run and differences to no step", "",
+              "Growth = end − start [g/m² dry weight]; d = step − no step [g/m²]; d % relative to "
+              "the no-step growth of the same pool.", ""]
+    for variant, g in growth.groupby("variant", sort=False):
+        t = g.set_index("step")[["sdw_growth", "nsdw_growth", "dw_growth", "d_sdw", "d_sdw_pct",
+                                 "d_nsdw", "d_nsdw_pct", "d_dw", "d_dw_pct", "t_air_mean",
+                                 "t_air_max", "co2_ppm_mean", "rh_mean"]]
+        t.index.name = "step"
+        t.columns = ["SDW growth", "NSDW growth", "total growth", "d SDW", "d SDW %", "d NSDW",
+                     "d NSDW %", "d total", "d total %", "air mean [°C]", "air max [°C]",
+                     "CO2 mean [ppm]", "RH mean [%]"]
+        lines += [f"### `{variant}`", "", to_markdown(t, floatfmt=".3f")]
+    lines += [f"![steps]({fig.name})", "",
+              "Trajectories: `<variant>/<step>.parquet` (the `ghmpc simulate` columns).", ""]
+    srcs = [w.sources for w in weathers.values()]
+    notes = [n for w in weathers.values() for n in w.notes]
+    lines += sources_lines(srcs, notes)
+    return lines
+
+
+__all__ = ["CLAIM_THRESHOLDS", "STEPS", "StepsResult", "check_claims", "growth_table", "plot_steps",
+           "run_steps", "simulate_steps"]
