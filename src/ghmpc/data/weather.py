@@ -156,9 +156,15 @@ def validate_weather(
             f"{name}: median air temperature {temp.median():.1f} °C is implausible; "
             "the column looks like °F: give °C"
         )
+    rh = out["relative_humidity"].dropna()
+    if len(rh) >= 24 and rh.max() <= 1.0:
+        raise WeatherDataError(
+            f"{name}: relative humidity never exceeds {rh.max():g} % in {len(rh)} rows; "
+            "the column looks like a fraction 0..1: give percent (multiply by 100)"
+        )
     out["relative_humidity"] = out["relative_humidity"].clip(upper=100.0)
     if max_gap_s is not None:
-        t = out.index.asi8 / 1e9
+        t = _epoch_s(out.index)
         for c in REQUIRED_COLUMNS:
             ok = np.isfinite(out[c].to_numpy())
             tv = t[ok]
@@ -215,8 +221,8 @@ def resample_weather(
         )
     n = int(np.floor((end - start).total_seconds() / dt_s + 1e-9)) + 1
     grid = start + pd.to_timedelta(np.arange(n) * dt_s, unit="s")
-    t_src = frame.index.asi8.astype(float) / 1e9
-    t_dst = grid.asi8.astype(float) / 1e9
+    t_src = _epoch_s(frame.index)
+    t_dst = _epoch_s(grid)
     out = pd.DataFrame(index=grid)
     for c in frame.columns:
         v = frame[c].to_numpy()
@@ -264,6 +270,12 @@ def write_weather_csv(frame: pd.DataFrame, path: str | Path) -> None:
     out.index = out.index.tz_convert("UTC")
     out.index.name = "time"
     out.to_csv(path, date_format="%Y-%m-%dT%H:%M:%SZ")
+
+
+def _epoch_s(index: pd.DatetimeIndex) -> np.ndarray:
+    """Seconds since the epoch, whatever the index's resolution (``asi8`` counts in the index's
+    own unit: nanoseconds in pandas 2, often microseconds in pandas 3)."""
+    return index.as_unit("ns").asi8.astype(float) / 1e9
 
 
 def _utc(ts: pd.Timestamp | str) -> pd.Timestamp:
