@@ -9,12 +9,15 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from ghmpc.errors import ParameterError
+from ghmpc.errors import ParameterError, SolverError
 from ghmpc.model.model import GreenhouseModel
 from ghmpc.sim.scenario import WeatherInput
 from ghmpc.sim.simulator import PlantSimulator, spin_up, trajectory_frame
 
 SPIN_UP_HOURS = 25.0
+#: Longest fixed RK4 step of the spin-up. [s] Explicit RK4 on the stiff climate states diverges
+#: to NaN for steps above ~600 s, so longer sampling times spin up in sub-steps.
+SPIN_UP_MAX_STEP_S = 300.0
 
 
 @dataclass
@@ -38,12 +41,26 @@ def initial_state(
 ) -> np.ndarray:
     """Seedlings of ``seed_fresh_weight`` [g m⁻²] in a climate spun up for 25 h with the first
     weather row and ``u_spin`` held. The crop is frozen during spin-up (SPEC §7 C9) unless
-    ``grow_crop_in_spin_up`` (the reference's behaviour)."""
+    ``grow_crop_in_spin_up`` (the reference's behaviour). The RK4 step is ``dt``, or
+    ``dt / ceil(dt / SPIN_UP_MAX_STEP_S)`` when ``dt`` is longer than :data:`SPIN_UP_MAX_STEP_S`.
+
+    Raises
+    ------
+    SolverError
+        When the spun-up state is not finite.
+    """
     x0 = model.x0(seed_fresh_weight)
     if not spin:
         return x0
-    n = max(1, math.ceil(SPIN_UP_HOURS * 3600 / dt))
-    return spin_up(model, x0, u_spin, weather.matrix()[0], dt, n, grow_crop=grow_crop_in_spin_up)
+    h = dt / math.ceil(dt / SPIN_UP_MAX_STEP_S) if dt > SPIN_UP_MAX_STEP_S else dt
+    n = max(1, math.ceil(SPIN_UP_HOURS * 3600 / h))
+    x = spin_up(model, x0, u_spin, weather.matrix()[0], h, n, grow_crop=grow_crop_in_spin_up)
+    if not np.all(np.isfinite(x)):
+        raise SolverError(
+            f"climate spin-up ({n} RK4 steps of {h:g} s) diverged to {x.tolist()}; "
+            "check the first weather row and the inputs held during spin-up"
+        )
+    return x
 
 
 def simulate_open_loop(
