@@ -13,7 +13,7 @@ from typing import Annotated
 import typer
 
 from ghmpc import __version__
-from ghmpc.errors import GhmpcError
+from ghmpc.errors import GhmpcError, check_range
 
 app = typer.Typer(
     help="ghmpc: greenhouse climate simulation and economic MPC of lettuce production.",
@@ -120,6 +120,7 @@ def simulate(
     try:
         if days <= 0 or days > 366:
             raise typer.BadParameter(f"--days must be in (0, 366], got {days}")
+        check_range("dt", dt, 0, 3600, low_open=True, unit="s")  # before dividing by it
         model = build_model(variant, shape, length, width, wall_height, roof_tilt, azimuth)
         n = int(round(days * 86400 / dt))
         if n < 1:
