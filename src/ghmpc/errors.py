@@ -37,6 +37,10 @@ class SolverError(GhmpcError, RuntimeError):
     """A numerical solver (integrator, NLP solver) failed."""
 
 
+class ResultWriteError(GhmpcError, OSError):
+    """Results could not be written (disk full, permissions); what was written before is intact."""
+
+
 def check_range(
     field: str,
     value: float,

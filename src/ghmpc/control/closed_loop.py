@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 from ghmpc.control.base import Controller, Forecast
-from ghmpc.errors import GhmpcError, ParameterError, SolverError
+from ghmpc.errors import GhmpcError, ParameterError, ResultWriteError, SolverError
 from ghmpc.model.model import N_U, GreenhouseModel
 from ghmpc.sim.simulator import PlantSimulator, trajectory_frame
 
@@ -63,13 +63,27 @@ class ClosedLoopResult:
     stats: dict[str, float] = field(default_factory=dict)
 
 
+def _write_failed(path: Path, tmp: Path, exc: OSError) -> ResultWriteError:
+    """Remove the half-written ``tmp`` and say what failed; ``path`` itself is untouched."""
+    try:
+        tmp.unlink(missing_ok=True)
+    except OSError:
+        pass
+    return ResultWriteError(exc.errno, f"cannot write {path}: {exc.strerror or exc}; the parts and "
+                            "the checkpoint written before are intact: free space and continue "
+                            "with --resume")
+
+
 def _atomic_write_bytes(path: Path, data: bytes) -> None:
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise _write_failed(path, tmp, exc) from exc
 
 
 def _save_checkpoint(out: Path, k: int, x: np.ndarray, ctrl_state: dict[str, np.ndarray],
@@ -88,8 +102,23 @@ def _write_part(out: Path, index: int, rows: list[dict[str, object]]) -> None:
     frame = pd.DataFrame(rows)
     path = parts / f"part-{index:05d}.parquet"
     tmp = path.with_name(path.name + ".tmp")
-    frame.to_parquet(tmp, index=False)
-    os.replace(tmp, path)
+    try:
+        frame.to_parquet(tmp, index=False)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise _write_failed(path, tmp, exc) from exc
+
+
+def _stored_chunk_steps(out: Path, default: int) -> int:
+    try:
+        stored = json.loads((out / "run.json").read_text(encoding="utf-8")).get("chunk_steps")
+    except (OSError, ValueError, AttributeError):
+        return default
+    if isinstance(stored, int) and stored >= 1 and stored != default:
+        log.info("resuming with the chunk size of the stopped run (%d steps, not %d)", stored,
+                 default)
+        return stored
+    return default
 
 
 def run_closed_loop(
@@ -146,6 +175,8 @@ def run_closed_loop(
         out.mkdir(parents=True, exist_ok=True)
         ck = out / "checkpoint.npz"
         if resume and ck.exists():
+            # the parts on disk are numbered in the chunk size they were written with
+            chunk_steps = _stored_chunk_steps(out, chunk_steps)
             with np.load(ck) as data:
                 if str(data["run_hash"]) != run_hash:
                     raise ParameterError(

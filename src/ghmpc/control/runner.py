@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import platform
 import time
 from dataclasses import asdict, dataclass, field, fields
@@ -18,7 +19,7 @@ import pandas as pd
 from ghmpc import __version__
 from ghmpc.control.base import Economics, Limits
 from ghmpc.control.closed_loop import ClosedLoopResult, Series, run_closed_loop
-from ghmpc.errors import ParameterError, check_range
+from ghmpc.errors import ParameterError, ResultWriteError, check_range
 from ghmpc.model import GreenhouseModel, make_geometry, variant_by_name
 from ghmpc.model.model import N_U
 from ghmpc.sim.openloop import initial_state
@@ -27,6 +28,8 @@ from ghmpc.sim.scenario import WeatherInput, parse_start, prepare_weather
 log = logging.getLogger(__name__)
 
 CONTROLLERS = ("none", "rule", "nempc")
+SOLVERS = ("ipopt", "fatrop", "sqp")
+TRANSCRIPTIONS = ("multiple_shooting", "collocation")
 
 
 @dataclass(frozen=True)
@@ -76,6 +79,32 @@ class RunSettings:
         if self.horizon * self.dt > 7 * 86400:
             raise ParameterError("horizon", self.horizon, f"at most {int(7 * 86400 // self.dt)} steps of {self.dt:g} s (7 days)")
         check_range("seed_weight", self.seed_weight, 0, 2000, low_open=True, unit="g/m²")
+        if self.days * 86400 < self.dt:
+            raise ParameterError("days", self.days,
+                                 f"at least one sampling interval of dt = {self.dt:g} s "
+                                 f"({self.dt / 86400:.4g} days)")
+        if self.solver not in SOLVERS:
+            raise ParameterError("solver", self.solver, f"one of {list(SOLVERS)}")
+        if self.transcription not in TRANSCRIPTIONS:
+            raise ParameterError("transcription", self.transcription,
+                                 f"one of {list(TRANSCRIPTIONS)}")
+        if (self.latitude is None) != (self.longitude is None):
+            raise ParameterError("latitude/longitude", (self.latitude, self.longitude),
+                                 "both or neither")
+        if self.price_override is not None:
+            check_range("price_override", self.price_override, -1, 10, unit="EUR/kWh")
+        parse_start(self.start)
+        # everything else a run builds from these settings, checked now rather than mid-run
+        if self.latitude is not None and self.longitude is not None:
+            from ghmpc.data.location import Location
+
+            Location(self.latitude, self.longitude)
+        v = variant_by_name(self.variant)
+        make_geometry(self.shape, length=self.length, width=self.width,
+                      wall_height=self.wall_height, roof_tilt=self.roof_tilt,
+                      azimuth=self.azimuth, faithful=not v.true_geometry)
+        economics_of(self)
+        limits_of(self)
 
     @property
     def n_steps(self) -> int:
@@ -96,15 +125,25 @@ class RunSettings:
             raise ParameterError("scenario key", unknown[0], f"one of {sorted(known)}",
                                  f"did you mean {hint[0]!r}?" if hint else "")
         clean: dict[str, Any] = {}
+        defaults = cls()
         for key, val in data.items():
-            default = getattr(cls(), key)
-            if val is not None and default is not None and not isinstance(val, type(default)):
-                if isinstance(default, float) and isinstance(val, int) and not isinstance(val, bool):
+            default = getattr(defaults, key)
+            # optional fields (default None) take the type of their annotation, e.g. float | None
+            want = type(default) if default is not None else _OPTIONAL_TYPES.get(key, object)
+            if val is not None and not isinstance(val, want):
+                if want is float and isinstance(val, int) and not isinstance(val, bool):
                     val = float(val)
                 else:
-                    raise ParameterError(f"scenario {key}", val, f"a {type(default).__name__}")
+                    raise ParameterError(f"scenario {key}", val, f"a {want.__name__}")
+            elif isinstance(val, bool) and want is not bool:
+                raise ParameterError(f"scenario {key}", val, f"a {want.__name__}")
             clean[key] = val
         return cls(**clean)
+
+
+#: Types of the optional scenario fields (those whose default is None).
+_OPTIONAL_TYPES: dict[str, type] = {"latitude": float, "longitude": float, "place": str,
+                                    "weather_file": str, "price_override": float}
 
 
 @dataclass
@@ -240,7 +279,32 @@ def run_scenario(
 
 
 def write_outputs(run: ScenarioRun, out: Path) -> None:
-    """trajectory.parquet, kpis.json, scenario.json, report.md and PNG plots."""
+    """trajectory.parquet, kpis.json, scenario.json, report.md and PNG plots.
+
+    The trajectory and the KPIs are written to a temporary file and renamed, so a failed write
+    (disk full) never leaves a truncated result; the error is a :class:`ResultWriteError`.
+    """
+    try:
+        _write_outputs(run, out)
+    except ResultWriteError:
+        raise
+    except OSError as exc:
+        raise ResultWriteError(exc.errno, f"cannot write the results in {out}: "
+                               f"{exc.strerror or exc}; free space and rerun with --resume "
+                               "(the run's parts and checkpoint are kept)") from exc
+
+
+def _replace_atomically(path: Path, write: Any) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _write_outputs(run: ScenarioRun, out: Path) -> None:
     from ghmpc.control.kpi import kpi_table, to_markdown
     from ghmpc.plots import plot_trajectory
     from ghmpc.sim.simulator import TRAJECTORY_COLUMNS
@@ -248,9 +312,11 @@ def write_outputs(run: ScenarioRun, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     frame = run.result.frame
     cols = list(TRAJECTORY_COLUMNS) + [c for c in frame.columns if c not in TRAJECTORY_COLUMNS]
-    frame[cols].to_parquet(out / "trajectory.parquet", index=False)
+    _replace_atomically(out / "trajectory.parquet",
+                        lambda p: frame[cols].to_parquet(p, index=False))
     payload = {**run.kpis, "sources": run.sources, "settings": run.settings.to_dict()}
-    (out / "kpis.json").write_text(json.dumps(payload, indent=2, default=_json_default))
+    text = json.dumps(payload, indent=2, default=_json_default)
+    _replace_atomically(out / "kpis.json", lambda p: p.write_text(text))
     (out / "scenario.json").write_text(json.dumps(run.settings.to_dict(), indent=2))
     plot_trajectory(frame, out / "trajectory.png",
                     f"{run.settings.controller} — {run.weather.location.name} — {run.settings.variant}")
