@@ -9,6 +9,8 @@ model of Van Henten (1994), as used by Wadinger et al. (ECC 2025, arXiv:2410.237
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Literal
 
@@ -28,14 +30,15 @@ def _check_fields(obj: Any) -> None:
     for f in fields(obj):
         lo, hi = f.metadata.get("low"), f.metadata.get("high")
         v = getattr(obj, f.name)
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            continue
-        if v != v or (lo is not None and v < lo) or (hi is not None and v > hi):
+        if isinstance(v, bool) or not isinstance(v, numbers.Real):
+            raise ParameterError(f"{type(obj).__name__}.{f.name}", v,
+                                 f"a number [{f.metadata.get('unit', '')}]")
+        if not math.isfinite(v) or (lo is not None and v < lo) or (hi is not None and v > hi):
             lo_s = "-inf" if lo is None else f"{lo:g}"
             hi_s = "inf" if hi is None else f"{hi:g}"
             raise ParameterError(
                 f"{type(obj).__name__}.{f.name}", v,
-                f"a value in [{lo_s}, {hi_s}] {f.metadata.get('unit', '')}".rstrip(),
+                f"a finite value in [{lo_s}, {hi_s}] {f.metadata.get('unit', '')}".rstrip(),
             )
 
 
