@@ -495,8 +495,9 @@ class EconomicMPC:
             step = lay.nz + lay.nw_stage
             self._warm = {key: self._shift(val, step if key != "lam_g" else self._ng_stage, 0)
                           for key, val in self._warm.items()}
-        else:
-            u = self._u_prev.copy()
+        else:  # hold the last input, within the bounds (a u0 outside them made every later
+            # step infeasible under a rate limit)
+            u = np.clip(self._u_prev, self.u_min, self.u_max)
         u[self._inactive] = 0.0
         log.warning("MPC step %d: solver status %r; applying the shifted previous plan", k, status)
         self._u_prev = u.copy()
