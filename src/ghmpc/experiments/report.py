@@ -6,7 +6,6 @@ sections and calls :func:`write_report`.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import platform
@@ -86,7 +85,8 @@ def sources_lines(sources: Iterable[Mapping[str, Any]], notes: Iterable[str] = (
     for src in sources:
         for name, meta in src.items():
             if isinstance(meta, Mapping):
-                text = str(meta.get("source") or json.dumps(dict(meta), default=str))
+                text = str(meta.get("source") or ", ".join(
+                    f"{k} = {v}" for k, v in meta.items() if v is not None))
                 kind = meta.get("kind")
                 if kind:
                     text += f" ({kind})"

@@ -36,7 +36,7 @@ STEPS: dict[str, tuple[float, float, float, float]] = {
     "humidification": (0.0, 0.0, 100.0, 0.0),
     "co2": (0.0, 0.0, 0.0, 100.0),
 }
-#: Thresholds of the claim checks, as fractions of the no-step growth over the run.
+#: Thresholds of the claim checks, as fractions of the no-step run's total dry-weight growth.
 CLAIM_THRESHOLDS: dict[str, float] = {
     "barely": 0.10,  # |change of total dry-weight growth| below 10 % of the no-step growth
     "faster_conversion": 0.10,  # SDW growth at least 10 % above no step
@@ -94,7 +94,9 @@ def simulate_steps(variant: str, *, days: float = 1.0, dt: float = 120.0,
 def growth_table(frames: Mapping[str, Mapping[str, pd.DataFrame]]) -> pd.DataFrame:
     """Per variant and step: final SDW/NSDW, growth over the run, and differences to no step.
 
-    Differences ``d_*`` are in g m⁻²; ``d_*_pct`` relative to the no-step growth of that pool.
+    Differences ``d_*`` (step − no step, at the end of the run) are in g m⁻²; ``d_*_pct`` are
+    the same differences in percent of the no-step run's *total* dry-weight growth (NSDW alone
+    can end a day near zero net growth, which would make a per-pool percentage meaningless).
     """
     rows = []
     for variant, by_step in frames.items():
@@ -110,7 +112,7 @@ def growth_table(frames: Mapping[str, Mapping[str, pd.DataFrame]]) -> pd.DataFra
             for pool in ("sdw", "nsdw", "dw"):
                 d = g[pool] - g_ref[pool]
                 row[f"d_{pool}"] = d
-                row[f"d_{pool}_pct"] = 100.0 * d / abs(g_ref[pool]) if abs(g_ref[pool]) > 1e-9 else math.nan
+                row[f"d_{pool}_pct"] = 100.0 * d / abs(g_ref["dw"]) if abs(g_ref["dw"]) > 1e-9 else math.nan
             row.update(t_air_mean=float(f["t_air"].mean()), t_air_max=float(f["t_air"].max()),
                        co2_ppm_mean=float(f["co2_ppm"].mean()), rh_mean=float(f["rh"].mean()))
             rows.append(row)
@@ -126,11 +128,14 @@ def _growth(f: pd.DataFrame) -> dict[str, float]:
 def check_claims(growth: pd.DataFrame) -> list[dict[str, Any]]:
     """The paper's four qualitative claims, judged per variant with :data:`CLAIM_THRESHOLDS`.
 
-    * ventilation and humidification barely change growth: ``|d_dw| <= barely x`` no-step growth;
-    * heating speeds NSDW -> SDW conversion (SDW growth >= +10 %) without changing total NSDW
-      build-up — read as the assimilate made, NSDW + SDW growth, within ±10 %; both: "yes", one:
-      "partly";
-    * CO2 enrichment strongly increases NSDW: NSDW growth >= +25 %.
+    Every change is step − no step at the end of the run, in percent of the no-step total
+    dry-weight growth G:
+
+    * ventilation and humidification barely change growth: ``|d total| <= 10 %`` of G;
+    * heating speeds NSDW -> SDW conversion (``d SDW >= +10 %`` of G) without changing total NSDW
+      build-up — read as the assimilate made, SDW + NSDW growth: ``|d total| <= 10 %`` of G;
+      both: "yes", one: "partly";
+    * CO2 enrichment strongly increases NSDW: ``d NSDW >= +25 %`` of G.
     """
     th = CLAIM_THRESHOLDS
     out = []
@@ -145,8 +150,7 @@ def check_claims(growth: pd.DataFrame) -> list[dict[str, Any]]:
             p = pct(step, "d_dw")
             ok = abs(p) <= 100 * th["barely"] if math.isfinite(p) else None
             out.append(_claim(variant, text, ok,
-                              f"total dry-weight growth {p:+.1f} % vs no step "
-                              f"(threshold ±{100 * th['barely']:.0f} %)"))
+                              f"d total {p:+.1f} % of G (threshold ±{100 * th['barely']:.0f} %)"))
         p_sdw, p_dw = pct("heating", "d_sdw"), pct("heating", "d_dw")
         faster = p_sdw >= 100 * th["faster_conversion"] if math.isfinite(p_sdw) else None
         same = abs(p_dw) <= 100 * th["unchanged_nsdw"] if math.isfinite(p_dw) else None
@@ -155,14 +159,14 @@ def check_claims(growth: pd.DataFrame) -> list[dict[str, Any]]:
         out.append({"variant": variant,
                     "claim": "heating speeds NSDW→SDW conversion without changing total NSDW build-up",
                     "holds": verdict == "yes", "verdict": verdict or "n/a",
-                    "evidence": f"SDW growth {p_sdw:+.1f} % (needs ≥ +{100 * th['faster_conversion']:.0f} %), "
-                                f"assimilate made (SDW + NSDW growth) {p_dw:+.1f} % (needs within "
-                                f"±{100 * th['unchanged_nsdw']:.0f} %), NSDW growth "
-                                f"{pct('heating', 'd_nsdw'):+.1f} %"})
+                    "evidence": f"d SDW {p_sdw:+.1f} % of G (needs ≥ +{100 * th['faster_conversion']:.0f} %), "
+                                f"d total (assimilate made) {p_dw:+.1f} % of G (needs within "
+                                f"±{100 * th['unchanged_nsdw']:.0f} %), d NSDW "
+                                f"{pct('heating', 'd_nsdw'):+.1f} % of G"})
         p = pct("co2", "d_nsdw")
         ok = p >= 100 * th["strong"] if math.isfinite(p) else None
         out.append(_claim(variant, "CO2 enrichment strongly increases NSDW", ok,
-                          f"NSDW growth {p:+.1f} % vs no step (needs ≥ +{100 * th['strong']:.0f} %)"))
+                          f"d NSDW {p:+.1f} % of G (needs ≥ +{100 * th['strong']:.0f} %)"))
     return out
 
 
@@ -254,10 +258,10 @@ def _report_lines(out: Path, growth: pd.DataFrame, claims: Sequence[Mapping[str,
         lines.append(f"| {c['variant']} | {c['claim']} | **{c['verdict']}** | {c['evidence']} |")
     lines += ["", "Thresholds are ours (the paper states the claims qualitatively): "
               + ", ".join(f"{k} = {100 * v:.0f} %" for k, v in CLAIM_THRESHOLDS.items())
-              + ", each relative to the no-step growth over the run.", ""]
+              + "; G is the no-step run's total dry-weight growth over the run (end − start).", ""]
     lines += ["## Growth over the run and differences to no step", "",
-              "Growth = end − start [g/m² dry weight]; d = step − no step [g/m²]; d % relative to "
-              "the no-step growth of the same pool.", ""]
+              "Growth = end − start [g/m² dry weight]; d = step − no step at the end [g/m²]; "
+              "d % = d in percent of G, the no-step total growth.", ""]
     for variant, g in growth.groupby("variant", sort=False):
         t = g.set_index("step")[["sdw_growth", "nsdw_growth", "dw_growth", "d_sdw", "d_sdw_pct",
                                  "d_nsdw", "d_nsdw_pct", "d_dw", "d_dw_pct", "t_air_mean",

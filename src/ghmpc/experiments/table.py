@@ -85,7 +85,7 @@ COMPARISONS: tuple[Comparison, ...] = (
     Comparison("Yield (lettuce row), NEMPC money only vs no control", "revenue", "nempc-money",
                "none"),
     Comparison("Profit (Total), NEMPC money only vs no control", "total", "nempc-money", "none"),
-    Comparison("CO2 cost (sum of CO2 rows), CO2-aware vs money only", "co2_cost", "nempc",
+    Comparison("CO2 cost (amount of the CO2 rows), CO2-aware vs money only", "co2_cost", "nempc",
                "nempc-money", "about −15 % (text); −13 % (table)"),
     Comparison("Emissions [kg CO2e], CO2-aware vs money only", "emissions", "nempc", "nempc-money",
                "about −15 %"),
@@ -104,8 +104,8 @@ def metric(eur: Mapping[str, float], name: str, physical: Mapping[str, float] | 
         return float(eur["total"])
     if name == "total_wo_seedlings":
         return float(eur["total"]) - float(eur.get("seedlings", 0.0))
-    if name == "co2_cost":
-        return float(sum(v for k, v in eur.items() if k.startswith("co2_")))
+    if name == "co2_cost":  # the amount spent (the CO2 rows are negative)
+        return -float(sum(v for k, v in eur.items() if k.startswith("co2_")))
     if name == "emissions":
         if physical is None:  # the paper prices emissions at a constant social cost
             return metric(eur, "co2_cost")
@@ -220,7 +220,7 @@ def plot_eur(kpis: Mapping[str, Mapping[str, Any]], path: Path, title: str) -> P
     for j, (name, k) in enumerate(kpis.items()):
         eur = k["eur"]
         vals = [eur["lettuce_revenue"], sum(v for a, v in eur.items() if a.startswith("energy_")),
-                metric(eur, "co2_cost"), eur.get("seedlings", 0.0), eur["total"]]
+                -metric(eur, "co2_cost"), eur.get("seedlings", 0.0), eur["total"]]
         ax.bar(np.arange(len(groups)) + (j - (len(kpis) - 1) / 2) * width, vals, width,
                label=CONTROLLER_TITLES.get(name, name))
     ax.set_xticks(np.arange(len(groups)), groups)

@@ -1,0 +1,237 @@
+"""Ablation of the corrections: each switch of SPEC §7 alone on top of ``faithful``.
+
+One closed-loop run per (controller, variant): the faithful baseline, ``faithful+<switch>`` for
+every switch of :data:`~ghmpc.model.parameters.CORRECTION_ITEMS`, and ``corrected`` (all on) for
+reference. The table shows each switch's effect on the yield (final fresh weight), the profit
+(*Total*) and the emissions, relative to the faithful baseline of the same controller. Runs go
+to ``DIR/<controller>/<variant>/``, resumable, spread over the dask machinery of
+:mod:`ghmpc.experiments.sweep`.
+
+Some switches act on one side only: ``increment_objective`` (C5) changes only the NMPC's
+objective, so under no control it must equal the baseline; ``tight_integration`` (C8) only the
+plant integration; ``actuator_dt_is_ts`` (A8) only the priced energy.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from ghmpc.errors import ParameterError
+from ghmpc.experiments.report import (
+    clean_json,
+    header_lines,
+    json_default,
+    pct_change,
+    sources_lines,
+    write_report,
+)
+from ghmpc.experiments.sweep import Outcome, Task, execute, run_in_folder
+from ghmpc.experiments.table import CONTROLLER_TITLES, TABLE_CONTROLLERS
+
+BASELINE = "faithful"
+REFERENCE = "corrected"
+
+
+def ablation_variants(switches: Sequence[str] | None = None) -> list[str]:
+    """``faithful``, ``faithful+<switch>`` per switch (default: all, in SPEC order), ``corrected``."""
+    from ghmpc.model.parameters import CORRECTION_ITEMS
+
+    chosen = list(CORRECTION_ITEMS) if switches is None else list(switches)
+    for sw in chosen:
+        if sw not in CORRECTION_ITEMS:
+            import difflib
+
+            hint = difflib.get_close_matches(sw, list(CORRECTION_ITEMS), n=1)
+            raise ParameterError("switch", sw, f"one of {list(CORRECTION_ITEMS)}",
+                                 f"did you mean {hint[0]!r}?" if hint else "")
+    return [BASELINE, *(f"faithful+{sw}" for sw in chosen), REFERENCE]
+
+
+def ablation_tasks(out: Path, *, days: float, dt: float, horizon: int, controllers: Sequence[str],
+                   switches: Sequence[str] | None, start: str, jit: bool, offline: bool,
+                   weather_file: str | None, place: str | None, resume: bool) -> list[Task]:
+    """One task per (controller, variant); NMPC first."""
+    from ghmpc.control.runner import RunSettings
+
+    tasks = []
+    for name in controllers:
+        if name not in TABLE_CONTROLLERS:
+            raise ParameterError("controller", name, f"one of {list(TABLE_CONTROLLERS)}")
+        for variant in ablation_variants(switches):
+            base = "corrected" if variant == REFERENCE else "faithful"
+            s = RunSettings(days=days, dt=dt, horizon=horizon, start=start, variant=base, jit=jit,
+                            offline=offline, weather_file=weather_file, place=place,
+                            **TABLE_CONTROLLERS[name])
+            model_variant = variant if variant.startswith("faithful+") else None
+            prio = 10 if s.controller == "nempc" else 0
+            tasks.append(Task(f"{name}|{variant}", run_in_folder,
+                              {"settings": s.to_dict(), "out": str(out / name / variant),
+                               "model_variant": model_variant, "resume": resume}, prio))
+    return tasks
+
+
+@dataclass
+class AblationResult:
+    out: Path
+    table: pd.DataFrame
+    failed: dict[str, str]
+    wall_s: float
+    report: Path
+
+
+def ablation_table(summaries: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> pd.DataFrame:
+    """Rows per (controller, variant): yield, profit, emissions and their changes vs faithful.
+
+    ``summaries``: controller -> variant -> :func:`~ghmpc.experiments.sweep.run_in_folder` summary.
+    """
+    from ghmpc.model.parameters import CORRECTION_ITEMS
+
+    rows = []
+    for ctrl, by_variant in summaries.items():
+        base = by_variant.get(BASELINE)
+        for variant, summ in by_variant.items():
+            k = summ["kpis"]
+            switch = variant.split("+", 1)[1] if "+" in variant else ""
+            row: dict[str, Any] = {
+                "controller": ctrl, "variant": variant, "switch": switch,
+                "item": CORRECTION_ITEMS.get(switch, "none (faithful baseline)" if variant == BASELINE
+                                             else "all (corrected)"),
+                "fresh_weight_g_m2": k["physical"]["fresh_weight_end_g_m2"],
+                "profit_eur": k["eur"]["total"],
+                "emissions_kg": k["physical"]["emissions_total_kg"],
+                "energy_kwh": k["physical"]["energy_total_kwh"],
+                "co2_max_ppm": k["physical"].get("co2_max_ppm", math.nan),
+            }
+            if base is not None:
+                b = base["kpis"]
+                fw_b = b["physical"]["fresh_weight_end_g_m2"]
+                fw_seed = b["physical"]["fresh_weight_start_g_m2"]
+                row["d_yield_pct"] = pct_change(row["fresh_weight_g_m2"], fw_b)
+                row["d_growth_pct"] = pct_change(row["fresh_weight_g_m2"] - fw_seed, fw_b - fw_seed)
+                row["d_profit_eur"] = row["profit_eur"] - b["eur"]["total"]
+                row["d_emissions_pct"] = pct_change(row["emissions_kg"], b["physical"]["emissions_total_kg"])
+                row["d_emissions_kg"] = row["emissions_kg"] - b["physical"]["emissions_total_kg"]
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def plot_ablation(table: pd.DataFrame, path: Path) -> Path:
+    """Horizontal bars: change of growth, profit and emissions per switch, one panel row per controller."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    ctrls = list(dict.fromkeys(table["controller"]))
+    fig, axes = plt.subplots(len(ctrls), 3, figsize=(15, 0.45 * len(table) / max(1, len(ctrls)) * len(ctrls) + 2),
+                             squeeze=False)
+    for i, ctrl in enumerate(ctrls):
+        sub = table[(table["controller"] == ctrl) & (table["variant"] != BASELINE)]
+        labels = [r["item"] for _, r in sub.iterrows()]
+        ys = np.arange(len(sub))
+        for j, (col, title) in enumerate((("d_growth_pct", "growth vs faithful [%]"),
+                                          ("d_profit_eur", "profit vs faithful [EUR]"),
+                                          ("d_emissions_pct", "emissions vs faithful [%]"))):
+            ax = axes[i][j]
+            vals = sub[col].to_numpy(float) if col in sub else np.full(len(sub), np.nan)
+            ax.barh(ys, np.nan_to_num(vals), color=["tab:gray" if v == REFERENCE else "tab:blue"
+                                                    for v in sub["variant"]])
+            ax.axvline(0, color="k", lw=0.5)
+            ax.set_yticks(ys, labels if j == 0 else [""] * len(ys), fontsize=8)
+            ax.invert_yaxis()
+            ax.set_title(f"{CONTROLLER_TITLES.get(ctrl, ctrl)}: {title}", fontsize=9)
+    fig.suptitle("one correction at a time on top of faithful (grey: all corrections)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def run_ablation(out: str | Path, *, days: float = 15.0, dt: float = 120.0, horizon: int = 30,
+                 controllers: Sequence[str] = ("none", "nempc"), switches: Sequence[str] | None = None,
+                 start: str = "2024-10-11T00:00:00Z", jit: bool = False, offline: bool = True,
+                 weather_file: str | None = None, place: str | None = None, resume: bool = True,
+                 workers: int = 2, scheduler: str | None = None, processes: bool = True,
+                 command: str = "", on_result: Callable[[Outcome], None] | None = None) -> AblationResult:
+    """Run (or reuse) the ablation runs and write ``ablation.csv``, ``ablation.png``,
+    ``results.json`` and ``report.md``."""
+    out = Path(out)
+    t0 = time.perf_counter()
+    tasks = ablation_tasks(out, days=days, dt=dt, horizon=horizon, controllers=controllers,
+                           switches=switches, start=start, jit=jit, offline=offline,
+                           weather_file=weather_file, place=place, resume=resume)
+    outcomes = execute(tasks, workers=workers, scheduler=scheduler, processes=processes,
+                       on_result=on_result)
+    wall = time.perf_counter() - t0
+    summaries: dict[str, dict[str, dict[str, Any]]] = {}
+    failed: dict[str, str] = {}
+    for o in outcomes:
+        ctrl, variant = o.task.key.split("|", 1)
+        if o.ok:
+            summaries.setdefault(ctrl, {})[variant] = o.value
+        else:
+            failed[o.task.key] = o.error
+    table = ablation_table(summaries)
+    out.mkdir(parents=True, exist_ok=True)
+    table.to_csv(out / "ablation.csv", index=False)
+    fig = plot_ablation(table, out / "ablation.png") if len(table) else None
+    (out / "results.json").write_text(json.dumps(clean_json(
+        {"table": table.to_dict(orient="records"), "failed": failed, "wall_s": wall}),
+        indent=2, default=json_default))
+    n = max(1, int(round(days * 86400 / dt)))
+    lines = header_lines(
+        "Ablation: one correction at a time on top of faithful",
+        command or f"ghmpc reproduce ablation --days {days:g} --out {out}",
+        [f"* {days:g} days from {start} at Ts = {dt:g} s ({n} steps), horizon N = {horizon}; "
+         f"controllers: {', '.join(controllers)}; NLP JIT-compiled: {jit}",
+         f"* {len(tasks)} runs; wall time of this call {wall / 60:.1f} min; runs in "
+         "`DIR/<controller>/<variant>/` (rerun to reuse them)"])
+    lines += _table_lines(table)
+    if fig is not None:
+        lines += [f"![ablation]({fig.name})", ""]
+    lines += ["Notes: `C5 increment objective` changes only the NMPC objective (no control must "
+              "equal the baseline); `C8 tight integration` changes only the plant integration; "
+              "`A8 actuator step = Ts` changes only the priced energy and CO2. Variants without "
+              "the C1–C3 fixes are fed a calm-wind floor of 0.1 (see the data-source notes). The "
+              "switches interact: the sum of the single effects need not equal the `corrected` "
+              "row.", ""]
+    if failed:
+        lines += ["## Failed runs", ""] + [f"* `{k}`: {v.splitlines()[0]}" for k, v in failed.items()] + [""]
+    srcs = [s.get("sources", {}) for by in summaries.values() for s in by.values()]
+    notes = [nt for by in summaries.values() for s in by.values() for nt in s.get("notes", [])]
+    lines += sources_lines(srcs, notes)
+    report = write_report(out / "report.md", lines)
+    return AblationResult(out, table, failed, wall, report)
+
+
+def _table_lines(table: pd.DataFrame) -> list[str]:
+    from ghmpc.control.kpi import to_markdown
+
+    lines: list[str] = []
+    if table.empty:
+        return ["(no finished runs)", ""]
+    for ctrl, sub in table.groupby("controller", sort=False):
+        t = sub.set_index("item")[["variant", "fresh_weight_g_m2", "d_yield_pct", "d_growth_pct",
+                                   "profit_eur", "d_profit_eur", "emissions_kg", "d_emissions_pct",
+                                   "co2_max_ppm"]].copy()
+        t.index.name = "correction"
+        t.columns = ["variant", "fresh weight [g/m²]", "d yield [%]", "d growth [%]",
+                     "profit [EUR]", "d profit [EUR]", "emissions [kg]", "d emissions [%]",
+                     "CO2 max [ppm]"]
+        lines += [f"## {CONTROLLER_TITLES.get(str(ctrl), str(ctrl))}", "", to_markdown(t),
+                  "d = change against the faithful row (yield: final fresh weight; growth: final "
+                  "minus seedlings; emissions: all electrical loads).", ""]
+    return lines
+
+
+__all__ = ["AblationResult", "ablation_table", "ablation_tasks", "ablation_variants",
+           "plot_ablation", "run_ablation"]
