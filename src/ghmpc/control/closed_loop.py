@@ -14,6 +14,7 @@ import json
 import logging
 import os
 import time
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -177,14 +178,20 @@ def run_closed_loop(
         if resume and ck.exists():
             # the parts on disk are numbered in the chunk size they were written with
             chunk_steps = _stored_chunk_steps(out, chunk_steps)
-            with np.load(ck) as data:
-                if str(data["run_hash"]) != run_hash:
-                    raise ParameterError(
-                        "resume", str(out), "a folder written by the same run settings",
-                        "the checkpoint belongs to another run; use a new --out or drop --resume")
-                k_start = int(data["k"])
-                x = np.array(data["x"])
-                state = {k[5:]: np.array(v) for k, v in data.items() if k.startswith("ctrl_")}
+            try:
+                with np.load(ck) as npz:
+                    data = {key: np.array(val) for key, val in npz.items()}
+                saved_hash, k_start, x = str(data["run_hash"]), int(data["k"]), data["x"]
+            except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+                raise ParameterError(
+                    "resume", str(ck), "a readable checkpoint written by ghmpc",
+                    f"the checkpoint is damaged ({type(exc).__name__}); drop --resume to start "
+                    "the run again") from None
+            if saved_hash != run_hash:
+                raise ParameterError(
+                    "resume", str(out), "a folder written by the same run settings",
+                    "the checkpoint belongs to another run; use a new --out or drop --resume")
+            state = {k[5:]: v for k, v in data.items() if k.startswith("ctrl_")}
             if hasattr(controller, "set_state"):
                 controller.set_state(state)
             # drop parts written after the checkpoint (a kill between part and checkpoint)
