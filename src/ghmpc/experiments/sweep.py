@@ -556,7 +556,8 @@ def kpi_template() -> dict[str, str]:
                           "fallback": [False, None], "solver_status": ["ok", None]})
     kpis = compute_kpis(model, frame, 120.0, 0.1, 200.0, solver_cpu_s=[0.1])
     kpis["meta"] = {**kpis["meta"], "controller": "none", "build_s": 0.0, "wall_s": 0.0,
-                    "resumed_from": 0, "model_variant": ""}
+                    "resumed_from": 0, "model_variant": "", "wind_floor": 0.0,
+                    "calm_grid_points": 0}
     return {k: _arrow_name(v) for k, v in flatten_kpis(kpis).items()}
 
 
@@ -885,6 +886,14 @@ def sweep_report_lines(config: SweepConfig, frame: pd.DataFrame, out: Path, *, c
         lines += [to_markdown(pivot)]
     if figure is not None:
         lines += [f"![summary]({figure.name})", ""]
+    if not ok.empty and "site" in ok:
+        sites = ok.groupby("site")["label"].nunique()
+        for site, n_labels in sites.items():
+            if n_labels > 1:
+                labels = sorted(set(ok.loc[ok["site"] == site, "label"]))
+                lines += [f"**Note:** {n_labels} places ({', '.join(labels)}) ran with the data of "
+                          f"one site, {site}: their weather (and, offline, also sun, prices and "
+                          "carbon intensity) fell back to it, so they do not differ by place.", ""]
     bad = frame[frame["status"] != STATUS_OK] if len(frame) else frame
     if not bad.empty:
         lines += ["## Failed scenarios", "", "Rerun with `--retry-failed` to try them again.", ""]
