@@ -582,13 +582,13 @@ def _settings_types() -> dict[str, str]:
     return out
 
 
-def kpi_schema(extra: Mapping[str, Any] = ()) -> Any:  # type: ignore[assignment]
+def kpi_schema(extra: Mapping[str, Any] | None = None) -> Any:
     """The Arrow schema of a KPI file: scenario settings, bookkeeping, KPIs, then ``extra``."""
     import pyarrow as pa
 
     types = {"string": pa.string(), "int64": pa.int64(), "float64": pa.float64(), "bool": pa.bool_()}
     cols = {**_settings_types(), **_FIXED_COLUMNS, **kpi_template()}
-    for k, v in dict(extra).items():
+    for k, v in (extra or {}).items():
         cols.setdefault(k, _arrow_name(v))
     return pa.schema([(k, types[t]) for k, t in cols.items()])
 

@@ -1,0 +1,72 @@
+"""Runs in folders (reuse, continue from a checkpoint, settings change) and serial execution."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from ghmpc.control.runner import RunSettings
+from ghmpc.experiments.sweep import (
+    CALM_WIND_FLOOR,
+    Task,
+    execute,
+    run_in_folder,
+    variant_from_name,
+)
+from ghmpc.model.parameters import FAITHFUL
+
+SHORT = RunSettings(controller="rule", days=0.05, dt=300.0, horizon=2, offline=True)
+
+
+def test_reuse_continue_and_restart(tmp_path):
+    first = run_in_folder(SHORT.to_dict(), tmp_path, chunk_steps=5)
+    assert not first["skipped"]
+    again = run_in_folder(SHORT.to_dict(), tmp_path, chunk_steps=5)
+    assert again["skipped"] and again["kpis"]["total"] == pytest.approx(first["kpis"]["total"])
+    # an unfinished folder (no experiment.json) continues from its checkpoint
+    (tmp_path / "experiment.json").unlink()
+    cont = run_in_folder(SHORT.to_dict(), tmp_path, chunk_steps=5)
+    assert cont["kpis"]["meta"]["resumed_from"] == SHORT.n_steps
+    assert cont["kpis"]["total"] == pytest.approx(first["kpis"]["total"], rel=1e-12)
+    # other settings in the same folder: a fresh run, not a resume of the old one
+    other = RunSettings.from_dict({**SHORT.to_dict(), "days": 0.04})
+    fresh = run_in_folder(other.to_dict(), tmp_path, chunk_steps=5)
+    assert fresh["kpis"]["meta"]["resumed_from"] == 0
+    assert fresh["kpis"]["meta"]["n_steps"] == other.n_steps
+
+
+def test_faithful_runs_get_the_calm_wind_floor(tmp_path):
+    s = RunSettings.from_dict({**SHORT.to_dict(), "variant": "faithful"})
+    res = run_in_folder(s.to_dict(), tmp_path)
+    assert res["wind_floor"] == CALM_WIND_FLOOR
+    assert res["kpis"]["meta"]["wind_floor"] == CALM_WIND_FLOOR
+    stored = json.loads((tmp_path / "run.json").read_text())
+    assert stored["run_key"]["wind_floor"] == CALM_WIND_FLOOR
+
+
+def test_variant_names():
+    assert variant_from_name("faithful") is FAITHFUL
+    v = variant_from_name("faithful+reciprocal_radiation")
+    assert v.reciprocal_radiation and not v.photosynthetic_uptake
+    with pytest.raises(ValueError, match="faithful\\+<switch>"):
+        variant_from_name("faithful+nonsense")
+
+
+def _boom(x: int) -> int:
+    if x == 2:
+        raise RuntimeError("two is not allowed")
+    return x * 10
+
+
+def test_serial_execution_records_failures_and_keeps_order():
+    seen = []
+    tasks = [Task(f"t{i}", _boom, {"x": i}, priority=i) for i in range(4)]
+    outs = execute(tasks, workers=0, on_result=lambda o: seen.append(o.task.key))
+    assert [o.task.key for o in outs] == ["t0", "t1", "t2", "t3"]
+    assert seen == ["t3", "t2", "t1", "t0"]  # highest priority first
+    assert [o.ok for o in outs] == [True, True, False, True]
+    assert outs[2].error_type == "RuntimeError" and "two is not allowed" in outs[2].error
+    assert outs[3].value == 30
+    with pytest.raises(ValueError, match="unique"):
+        execute([Task("a", _boom, {"x": 1}), Task("a", _boom, {"x": 1})], workers=0)
