@@ -107,13 +107,14 @@ def house_figure(geo: Geometry) -> go.Figure:
                                    text=[label], textfont={"size": 16, "color": colour},
                                    showlegend=False, hoverinfo="skip"))
     span = r * 1.2
+    top = max(geo.ridge_height * 1.2, 0.3 * 2 * span)  # true scale, with room above the house
     fig.update_layout(
         scene={"xaxis": {"title": "east [m]", "range": [-span, span]},
                "yaxis": {"title": "north [m]", "range": [-span, span]},
-               "zaxis": {"title": "up [m]", "range": [0, max(geo.ridge_height * 1.3, 1.0)]},
+               "zaxis": {"title": "up [m]", "range": [0, top]},
                "aspectmode": "manual",
-               "aspectratio": {"x": 1, "y": 1, "z": max(geo.ridge_height * 1.3, 1.0) / (2 * span)},
-               "camera": {"eye": {"x": 1.2, "y": -1.6, "z": 0.9}}},
+               "aspectratio": {"x": 1, "y": 1, "z": top / (2 * span)},
+               "camera": {"eye": {"x": 0.75, "y": -1.05, "z": 0.55}}},
         showlegend=False, margin={"l": 0, "r": 0, "t": 30, "b": 0}, height=480,
         title=f"{geo.shape.replace('_', '-')} greenhouse, front end facing {geo.azimuth:g}°",
     )

@@ -5,6 +5,7 @@ Extra arguments are forwarded to ``streamlit run``, e.g. ``ghmpc app --server.po
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -17,6 +18,7 @@ MAIN_SCRIPT = Path(__file__).with_name("main.py")
 DEFAULT_OPTIONS: dict[str, str] = {
     "--server.headless": "true",
     "--browser.gatherUsageStats": "false",
+    "--server.maxUploadSize": "20",  # MB; the app checks the weather file's size again
 }
 
 
@@ -39,8 +41,14 @@ def app_command(ctx: typer.Context) -> None:
                     fg=typer.colors.RED, err=True)
         raise typer.Exit(code=2) from None
     cmd = streamlit_command(list(ctx.args))
-    try:
+    if os.name == "posix":
+        # become streamlit, so that signals (Ctrl-C, SIGTERM from a test or a service
+        # manager) reach the server itself rather than a parent that would leave it orphaned
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os.execv(cmd[0], cmd)
+    try:  # pragma: no cover - non-POSIX
         code = subprocess.call(cmd)
-    except KeyboardInterrupt:  # Ctrl-C stops streamlit too (same process group)
+    except KeyboardInterrupt:  # pragma: no cover
         code = 130
-    raise typer.Exit(code=code)
+    raise typer.Exit(code=code)  # pragma: no cover

@@ -277,8 +277,8 @@ def save_upload(data: bytes, folder: str | Path | None = None) -> Path:
     from ghmpc.data.weather import read_weather_csv
 
     if len(data) > MAX_UPLOAD_BYTES:
-        raise WeatherDataError(f"the weather file is {len(data) / 1e6:.1f} MB; the app accepts "
-                               f"at most {MAX_UPLOAD_BYTES / 1e6:.0f} MB")
+        raise WeatherDataError(f"the weather file is {len(data) / 2**20:.1f} MB; the app "
+                               f"accepts at most {MAX_UPLOAD_BYTES // 2**20} MB")
     if not data:
         raise WeatherDataError("the weather file is empty")
     where = Path(tempfile.mkdtemp(prefix="ghmpc-app-")) if folder is None else Path(folder)

@@ -104,6 +104,7 @@ def collect_finished_job() -> None:
         runs[snap.label] = RunRecord(snap.label, job.result, job.meta["choice"], snap.elapsed_s)
         while len(runs) > MAX_RUNS:
             runs.pop(next(iter(runs)))
+        ss.compare_runs = [k for k in ss.get("compare_runs", []) if k in runs] + [snap.label]
         ss.run_view = snap.label
         ss.last_outcome = ("success", f"Run {snap.label!r} finished in "
                            f"{jobs.format_seconds(snap.elapsed_s)}: see the Results tab.", None)
@@ -438,13 +439,11 @@ def layer_control() -> RunSettings | None:
         s = settings_from_state()
     except GhmpcError as exc:
         st.error(f"Control: {exc}")
-        lesson_links("control")
         return None
     steps_txt = f"{s.n_steps} steps of {s.dt:g} s"
     if s.controller == "nempc":
         steps_txt += f", one optimisation of {s.horizon} steps each"
     st.caption(f"The run: {s.days:g} days from {s.start}, {steps_txt}.")
-    lesson_links("control")
     return s
 
 
@@ -510,6 +509,22 @@ def progress_panel() -> None:
 
 
 # ---------------------------------------------------------------------------- results
+def _eur(value: float) -> str:
+    """EUR figures: two decimals, or three significant digits for the tiny solver rows."""
+    if value != value:  # NaN
+        return ""
+    if value == 0:
+        return "0"  # also -0.0 (an actuator that never ran)
+    if abs(value) >= 0.01:
+        return f"{value:,.2f}"
+    return f"{value:.3g}"
+
+
+def styled(table: pd.DataFrame) -> Any:
+    """A KPI table with readable numbers (the values stay numbers)."""
+    return table.style.format(_eur)
+
+
 def _solver_table(solver: dict[str, Any]) -> pd.DataFrame:
     rows = []
     for key, value in solver.items():
@@ -531,10 +546,11 @@ def results_section() -> None:
     labels = list(runs)
     st.markdown("**League table of this session's runs** (EUR rows as in the paper's table; "
                 "revenues positive, costs negative)")
-    chosen = st.multiselect("Compare", labels, default=labels, key="compare_runs")
+    ss.compare_runs = [k for k in ss.get("compare_runs", []) if k in runs]
+    chosen = st.multiselect("Compare", labels, key="compare_runs")
     if chosen:
         table = league_table({k: runs[k].run.kpis for k in chosen}, physical=True)
-        st.dataframe(table, key="league_table")
+        st.table(styled(table))
         dry = runs[chosen[0]].run.model.lettuce.dry_ratio
         st.plotly_chart(charts.comparison_figure({k: runs[k].run.result.frame for k in chosen},
                                                  dry), key="compare_chart")
@@ -576,10 +592,12 @@ def run_details(rec: RunRecord) -> None:
         ["KPIs", "Growth", "Climate", "Actuation", "Energy & CO2", "Solver", "Explanation",
          "Downloads"])
     with t_kpi:
-        st.dataframe(kpi_table(k), key=f"kpi_table_{rec.label}")
+        st.markdown("**KPI table** (as in the paper; EUR, revenues positive, costs negative)")
+        st.table(styled(kpi_table(k)))
         extra = pd.DataFrame({"value": [float(k[sec][key]) for sec, key, _ in PHYSICAL_ROWS]},
                              index=pd.Index([lab for _, _, lab in PHYSICAL_ROWS], name="KPI"))
-        st.dataframe(extra, key=f"physical_table_{rec.label}")
+        st.markdown("**Physical figures and limit hours**")
+        st.table(styled(extra))
     with t_growth:
         st.plotly_chart(charts.growth_figure(frame, run.model.lettuce.dry_ratio),
                         key=f"growth_{rec.label}")
@@ -690,6 +708,7 @@ def page() -> None:
     with tabs[3]:
         s = guarded(layer_control)
         guarded(run_controls, s, geo)
+        lesson_links("control")
     with tabs[4]:
         guarded(results_section)
     with tabs[5]:

@@ -1,0 +1,266 @@
+"""The Streamlit script through ``streamlit.testing.v1.AppTest``: every layer, bad input,
+short runs (rule, none, a tiny NEMPC), cancel, failures, the league table and lessons."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from ghmpc.errors import DataSourceError, SolverError
+
+from .conftest import MAIN
+
+AppTest = pytest.importorskip("streamlit.testing.v1").AppTest
+
+
+@pytest.fixture
+def at():
+    import streamlit as st
+
+    st.cache_data.clear()  # the preview and geocoding caches are process-wide
+    app = AppTest.from_file(str(MAIN), default_timeout=60)
+    app.run()
+    assert not app.exception, [e.value for e in app.exception]
+    return app
+
+
+def _errors(app) -> list[str]:
+    return [e.value for e in app.error]
+
+
+def _metric(app, label: str) -> str:
+    for m in app.metric:
+        if m.label == label:
+            return m.value
+    raise AssertionError(f"no metric {label!r}; metrics: {[m.label for m in app.metric]}")
+
+
+def _short(app, controller: str, days: float = 0.05, dt: float = 300.0, horizon: int = 4):
+    app.selectbox(key="controller").select(controller).run()
+    app.number_input(key="days").set_value(days)
+    app.number_input(key="dt").set_value(dt)
+    if controller == "nempc":  # the horizon widget is disabled for the others
+        app.number_input(key="horizon").set_value(horizon)
+    return app.run()
+
+
+def _run_to_end(app, timeout: float = 90.0):
+    app.button(key="run_button").click().run()
+    deadline = time.monotonic() + timeout
+    while app.session_state["job"] is not None:
+        assert time.monotonic() < deadline, "the run did not finish"
+        time.sleep(0.2)
+        app.run()
+    return app.run()
+
+
+# ---------------------------------------------------------------------------- layer 1
+def test_structure_every_shape(at):
+    for shape, n_surfaces in (("gable", 6), ("lean_to", 5), ("flat", 5), ("tunnel", 12)):
+        at.selectbox(key="shape").select(shape)
+        at.number_input(key="length").set_value(20.0)
+        at.number_input(key="width").set_value(8.0)
+        at.run()
+        assert not _errors(at) and not at.exception, (shape, _errors(at))
+        assert _metric(at, "floor area [m²]") == "160.00"
+        surfaces = at.dataframe[0].value
+        assert len(surfaces) == n_surfaces, shape
+        assert {"tilt [°]", "azimuth [°]", "area [m²]"} <= set(surfaces.columns)
+        assert at.get("plotly_chart"), "no 3-D view"
+
+
+def test_structure_updates_and_rotates(at):
+    at.number_input(key="azimuth").set_value(0.0).run()
+    faces = list(at.dataframe[0].value["faces"])
+    assert faces[:4] == ["N", "S", "E", "W"]  # front end north, right wall east
+
+
+def test_structure_negative_length_is_an_error(at):
+    at.number_input(key="length").set_value(-5.0).run()
+    assert not at.exception
+    errs = _errors(at)
+    assert any("length = -5.0 is not allowed" in e for e in errs), errs
+    assert at.button(key="run_button").disabled
+
+
+# ---------------------------------------------------------------------------- layer 2
+def test_location_offline_default_says_where_the_data_are(at):
+    warnings = " ".join(w.value for w in at.warning)
+    assert "Greensboro" in warnings
+    captions = " ".join(c.value for c in at.caption)
+    assert "Weather:" in captions and "offline default" in captions
+    assert "Price:" in captions and "Carbon intensity:" in captions
+    assert len(at.get("plotly_chart")) >= 4  # house, weather, sunlight per surface, economics
+
+
+def test_location_place_offline_table(at):
+    at.radio(key="loc_mode").set_value("Place").run()
+    at.text_input(key="place").set_value("Bratislava").run()
+    assert not _errors(at) and not at.exception
+    assert any("Bratislava (SK)" in s.value for s in at.success)
+    assert any("another site" in w.value for w in at.warning)
+
+
+def test_location_unknown_place_is_an_error(at):
+    at.radio(key="loc_mode").set_value("Place").run()
+    at.text_input(key="place").set_value("Atlantis Underwater").run()
+    assert not at.exception
+    assert any("Atlantis" in e for e in _errors(at)), _errors(at)
+
+
+def test_location_failing_api_falls_back_visibly(at, monkeypatch):
+    from ghmpc.data import geocoding, openmeteo
+
+    def down(*_args, **_kwargs):
+        raise DataSourceError("HTTP 503 from the test's fake API")
+
+    monkeypatch.setattr(geocoding, "search", down)
+    monkeypatch.setattr(openmeteo, "get_weather", down)
+    at.radio(key="loc_mode").set_value("Place").run()
+    at.text_input(key="place").set_value("Bratislava")
+    at.toggle(key="online").set_value(True).run()
+    assert not at.exception and not _errors(at), _errors(at)
+    warnings = " ".join(w.value for w in at.warning)
+    assert "weather: online source not used" in warnings and "HTTP 503" in warnings
+    captions = " ".join(c.value for c in at.caption)
+    assert "fallback: HTTP 503" in captions
+
+
+def test_location_weather_upload(at):
+    from ghmpc.data.offline import default_weather
+
+    frame = default_weather("2024-10-11", "2024-10-13")
+    text = frame.to_csv(date_format="%Y-%m-%dT%H:%M:%SZ", index_label="time")
+    at.radio(key="loc_mode").set_value("Weather file").run()
+    at.file_uploader(key="weather_upload").set_value(
+        ("weather.csv", text.encode(), "text/csv")).run()
+    assert not at.exception, [e.value for e in at.exception]
+    assert any("accepted" in s.value for s in at.success), _errors(at)
+    assert at.session_state["weather_path"].endswith("weather.csv")
+    assert "/tmp" in at.session_state["weather_path"] or "ghmpc-app-" in \
+        at.session_state["weather_path"]
+
+
+def test_location_bad_weather_upload(at):
+    at.radio(key="loc_mode").set_value("Weather file").run()
+    at.file_uploader(key="weather_upload").set_value(
+        ("w.csv", b"time,temp_air\n2024-01-01T00:00Z,500\n", "text/csv")).run()
+    assert not at.exception
+    assert any("Weather file rejected" in e for e in _errors(at)), _errors(at)
+    assert at.button(key="run_button").disabled
+
+
+# ---------------------------------------------------------------------------- layer 3
+def test_actuators_disable_and_scale(at):
+    before = float(_metric(at, "Power at full output [kW]").replace(",", ""))
+    at.checkbox(key="act_on_heater").uncheck()
+    at.slider(key="act_scale_fan").set_value(200).run()
+    table = next(d.value for d in at.dataframe if "chosen max" in d.value.columns)
+    heater = table[table["actuator"] == "Heater"].iloc[0]
+    fan = table[table["actuator"] == "Fan"].iloc[0]
+    assert heater["chosen max"] == 0 and heater["power at 100 % [kW]"] == 0
+    assert fan["chosen max"] == pytest.approx(2 * fan["auto-sized max"])
+    after = float(_metric(at, "Power at full output [kW]").replace(",", ""))
+    assert after < before
+    assert any("RunSettings has no actuator fields" in i.value for i in at.info)
+
+
+# ---------------------------------------------------------------------------- layer 4
+def test_control_bad_values_are_errors(at):
+    for key, value, message in (("days", 20.0, "days = 20.0"),
+                                ("t_air_min", 35.0, "t_air_min = 35.0"),
+                                ("dt", 5.0, "dt = 5.0"),
+                                ("co2_max", 100.0, "co2_max = 100.0")):
+        good = at.session_state[key]
+        at.number_input(key=key).set_value(value).run()
+        assert not at.exception
+        assert any(message in e for e in _errors(at)), (key, _errors(at))
+        assert at.button(key="run_button").disabled
+        at.number_input(key=key).set_value(good).run()
+        assert not _errors(at), _errors(at)
+
+
+# ---------------------------------------------------------------------------- runs
+def test_rule_run_then_none_run_and_league(at):
+    _short(at, "rule")
+    _run_to_end(at)
+    assert not at.exception and not _errors(at), _errors(at)
+    assert any("finished in" in s.value for s in at.success)
+    assert _metric(at, "Total [EUR]")
+    assert float(_metric(at, "Fresh weight at end [g/m²]")) > 0
+    _short(at, "none")
+    _run_to_end(at)
+    league = at.table[0].value
+    assert list(league.columns) == ["#1 rule", "#2 none"]
+    assert "Lettuce profit" in league.index and "Total" in league.index
+    kpi = at.table[1].value  # the selected run's paper table
+    assert "Energy (Solver)" in kpi.index
+    texts = " ".join(m.value for m in at.markdown)
+    assert "not* shown" in texts  # the explanation view says what it shows
+
+
+def test_tiny_nempc_run(at):
+    _short(at, "nempc", days=0.05, dt=300.0, horizon=4)
+    _run_to_end(at)
+    assert not at.exception and not _errors(at), _errors(at)
+    solver = next(d.value for d in at.dataframe if "statistic" in d.value.columns)
+    stats = dict(zip(solver["statistic"], solver["value"], strict=True))
+    assert "Solve_Succeeded" in stats["status_counts"]
+    assert int(stats["steps"]) == 14
+    summary = next(d.value for d in at.dataframe if "slack penalty [EUR]" in d.value.columns)
+    assert len(summary) == 4
+    assert len(at.get("download_button")) == 4
+
+
+def test_cancel_a_run(at):
+    _short(at, "nempc", days=1.0, dt=300.0, horizon=4)
+    at.button(key="run_button").click().run()
+    deadline = time.monotonic() + 60
+    while at.session_state["job"].snapshot().done < 2:
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    at.run()
+    assert at.get("progress"), "no progress bar while running"
+    at.button(key="cancel_button").click().run()
+    while at.session_state["job"] is not None:
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+        at.run()
+    assert any("cancelled by the user" in w.value for w in at.warning)
+    assert not at.session_state["runs"]
+
+
+def test_solver_failure_is_shown(at, monkeypatch):
+    from ghmpc.app import layers
+
+    def failing(*_args, **_kwargs):
+        raise SolverError("IPOPT gave up (test)")
+
+    monkeypatch.setattr(layers, "run_app_scenario", failing)
+    _short(at, "rule")
+    _run_to_end(at)
+    assert not at.exception
+    assert any("failed: IPOPT gave up (test)" in e for e in _errors(at)), _errors(at)
+
+
+def test_changed_actuators_reach_the_run(at):
+    at.checkbox(key="act_on_heater").uncheck()
+    _short(at, "rule")
+    _run_to_end(at)
+    assert not at.exception and not _errors(at), _errors(at)
+    rec = at.session_state["runs"]["#1 rule"]
+    assert rec.run.model.actuators.heater.max_actuation == 0
+    assert rec.run.kpis["physical"]["energy_heater_kwh"] == 0
+    assert any("scenario file cannot hold" in w.value for w in at.warning)
+
+
+# ---------------------------------------------------------------------------- lessons
+def test_education_mode_shows_lessons_inline(at):
+    texts = " ".join(m.value for m in at.markdown)
+    assert "The crop model" in texts  # the Lessons tab always has them
+    titles_before = len([e for e in at.expander if e.label.startswith("📖 Lesson")])
+    assert titles_before >= 4
+    at.toggle(key="education").set_value(True).run()
+    assert not [e for e in at.expander if e.label.startswith("📖 Lesson")]
+    assert "# The greenhouse model" in " ".join(m.value for m in at.markdown)
