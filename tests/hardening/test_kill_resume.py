@@ -1,0 +1,104 @@
+"""A run killed with SIGKILL and resumed gives the same trajectory as an uninterrupted one.
+
+The run is started in a child process with 12-step (rule) or 4-step (NMPC) parts, slowed down
+by a progress callback that sleeps, and killed as soon as its first checkpoint exists. It is
+then continued by the real CLI (``python -m ghmpc.cli run ... --resume``, whose own parts are
+360 steps: the stopped run's chunk size is used). The uninterrupted reference is run by the CLI
+in another child process, in parallel.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+COLUMNS = ["t_cover", "t_air", "t_veg", "t_medium", "t_tray", "t_floor", "t_soil",
+           "vapour_density", "co2_density", "x_sdw", "x_nsdw", "u_fan", "u_heater",
+           "u_humidifier", "u_co2"]
+
+SLOW_RUN = """
+import sys, time
+from ghmpc.control.runner import RunSettings, run_scenario
+settings = RunSettings.from_dict({"controller": sys.argv[2], "days": float(sys.argv[3]),
+                                  "dt": 300.0, "horizon": int(sys.argv[4]), "offline": True})
+run_scenario(settings, sys.argv[1], chunk_steps=int(sys.argv[5]),
+             progress=lambda done, total: time.sleep(float(sys.argv[6])))
+"""
+
+CASES = {  # controller: (days, horizon, chunk steps, sleep per step [s])
+    "rule": (0.5, 30, 12, 0.01),  # 144 steps
+    "nempc": (16 * 300 / 86400, 4, 4, 0.02),  # 16 steps
+}
+
+
+def _env(tmp_path: Path) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("ENTSOE_TOKEN", "ELECTRICITYMAPS_TOKEN")}
+    env["GHMPC_CACHE_DIR"] = str(tmp_path / "cache")
+    env["PYTHONHASHSEED"] = "0"
+    return env
+
+
+def _cli(args: list[str]) -> list[str]:
+    return [sys.executable, "-m", "ghmpc.cli", *args]
+
+
+def _cli_args(controller: str, out: Path) -> list[str]:
+    days, horizon, _, _ = CASES[controller]
+    return ["run", "--controller", controller, "--days", repr(days), "--dt", "300",
+            "--horizon", str(horizon), "--offline", "--out", str(out)]
+
+
+@pytest.mark.parametrize("controller", list(CASES))
+def test_sigkill_then_resume_is_identical(tmp_path, controller):
+    days, horizon, chunk, sleep = CASES[controller]
+    n_steps = round(days * 86400 / 300)
+    env = _env(tmp_path)
+    killed, ref = tmp_path / "killed", tmp_path / "reference"
+    reference = subprocess.Popen(_cli(_cli_args(controller, ref)), env=env,
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    victim = subprocess.Popen(
+        [sys.executable, "-c", SLOW_RUN, str(killed), controller, repr(days), str(horizon),
+         str(chunk), str(sleep)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    checkpoint = killed / "checkpoint.npz"
+    deadline = time.monotonic() + 120
+    while not checkpoint.exists():
+        assert victim.poll() is None, victim.communicate()
+        assert time.monotonic() < deadline, "no checkpoint within 120 s"
+        time.sleep(0.01)
+    os.kill(victim.pid, signal.SIGKILL)
+    victim.wait(timeout=30)
+    assert victim.returncode == -signal.SIGKILL
+    with np.load(checkpoint) as ck:
+        k_killed = int(ck["k"])
+    assert 0 < k_killed < n_steps  # killed mid-run
+    assert not (killed / "trajectory.parquet").exists()
+
+    resumed = subprocess.run(_cli([*_cli_args(controller, killed), "--resume"]), env=env,
+                             capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    out, err = reference.communicate(timeout=300)
+    assert reference.returncode == 0, err
+
+    a = pd.read_parquet(killed / "trajectory.parquet")
+    b = pd.read_parquet(ref / "trajectory.parquet")
+    assert len(a) == len(b) == n_steps + 1
+    np.testing.assert_array_equal(a[COLUMNS].iloc[:-1].to_numpy(), b[COLUMNS].iloc[:-1].to_numpy())
+    np.testing.assert_array_equal(a[COLUMNS[:11]].to_numpy(), b[COLUMNS[:11]].to_numpy())
+    ka = json.loads((killed / "kpis.json").read_text())
+    kb = json.loads((ref / "kpis.json").read_text())
+    assert ka["meta"]["resumed_from"] >= k_killed and kb["meta"]["resumed_from"] == 0
+    skip = {"energy_solver", "co2_solver", "total"}  # priced CPU time differs between runs
+    assert {k: v for k, v in ka["eur"].items() if k not in skip} == \
+        {k: v for k, v in kb["eur"].items() if k not in skip}
+    assert ka["solver"].get("fallbacks") == kb["solver"].get("fallbacks")
+    assert not list(killed.rglob("*.tmp"))
