@@ -271,6 +271,27 @@ def test_plant_failure_names_the_step_and_keeps_earlier_parts(setup, tmp_path):
         assert int(ck["k"]) == 4
 
 
+@pytest.mark.parametrize("dt", [900.0, 3600.0])
+def test_long_sampling_times_spin_up_finite(dt):
+    """The climate spin-up is explicit RK4; above ~600 s one step diverged to NaN (and the run
+    died blaming the controller). It now takes sub-steps of at most 300 s."""
+    s = RunSettings(controller="rule", days=2 * dt / 86400, dt=dt, horizon=1, offline=True)
+    run = run_scenario(s)
+    assert np.isfinite(run.result.frame[STATE_INPUT_COLUMNS].to_numpy()[:-1]).all()
+    assert 5 < run.result.frame["t_air"].iloc[0] < 40
+
+
+def test_diverging_spin_up_is_a_solver_error(setup, monkeypatch):
+    import ghmpc.sim.openloop as ol
+    from ghmpc.sim.scenario import DEFAULT_START, prepare_weather
+
+    model, _, _ = setup
+    monkeypatch.setattr(ol, "spin_up", lambda m, x0, *a, **k: np.full_like(x0, np.nan))
+    weather = prepare_weather(model, DEFAULT_START, 4, DT, offline=True)
+    with pytest.raises(SolverError, match="spin-up .* diverged"):
+        ol.initial_state(model, weather, np.zeros(4), DT)
+
+
 # ------------------------------------------------------------------------------- full disk
 RULE = RunSettings(controller="rule", days=0.1, dt=DT, offline=True)  # 29 steps
 CHUNK = 4
