@@ -323,3 +323,10 @@ def test_ghmpc_app_command_execs_streamlit(monkeypatch):
     assert result.exit_code == 0, result.output
     assert seen["argv"][-2:] == ["--server.port", "8612"]
     assert str(app_cli.MAIN_SCRIPT) in seen["argv"]
+
+
+def test_thin_keeps_ends_and_bounds_rows():
+    frame = pd.DataFrame({"time": np.arange(10_001), "y": np.arange(10_001.0)})
+    drawn = charts.thin(frame, max_rows=2500)
+    assert len(drawn) <= 2502 and drawn["y"].iloc[0] == 0 and drawn["y"].iloc[-1] == 10_000
+    assert charts.thin(frame.iloc[:100]) is not None and len(charts.thin(frame.iloc[:100])) == 100

@@ -138,8 +138,15 @@ def test_location_weather_upload(at):
     assert not at.exception, [e.value for e in at.exception]
     assert any("accepted" in s.value for s in at.success), _errors(at)
     assert at.session_state["weather_path"].endswith("weather.csv")
-    assert "/tmp" in at.session_state["weather_path"] or "ghmpc-app-" in \
-        at.session_state["weather_path"]
+    assert "ghmpc-app-" in at.session_state["weather_path"]
+    at.number_input(key="latitude").set_value(36.1)
+    at.number_input(key="longitude").set_value(-79.95)
+    _short(at, "none", days=0.05)
+    _run_to_end(at)
+    assert not at.exception and not _errors(at), _errors(at)
+    run = at.session_state["runs"]["#1 none"].run
+    assert run.sources["weather"]["kind"] == "file"
+    assert run.settings.weather_file == at.session_state["weather_path"]
 
 
 def test_location_bad_weather_upload(at):

@@ -169,6 +169,20 @@ def economics_figure(times: pd.DatetimeIndex, price: np.ndarray,
 
 
 # ---------------------------------------------------------------------------- results
+#: Rows drawn per trajectory chart; longer runs are thinned for drawing only.
+MAX_PLOT_ROWS = 2500
+
+
+def thin(frame: pd.DataFrame, max_rows: int = MAX_PLOT_ROWS) -> pd.DataFrame:
+    """Every k-th row (and the last) so that at most about ``max_rows`` are drawn; the KPIs
+    and downloads always use the full trajectory."""
+    if len(frame) <= max_rows:
+        return frame
+    k = int(np.ceil(len(frame) / max_rows))
+    idx = np.unique(np.r_[np.arange(0, len(frame), k), len(frame) - 1])
+    return frame.iloc[idx]
+
+
 def fresh_weight(frame: pd.DataFrame, dry_ratio: float) -> pd.Series:
     """Fresh weight from the two dry weights. [g m⁻²]"""
     return (frame["x_sdw"] + frame["x_nsdw"]) / dry_ratio
@@ -245,7 +259,7 @@ def energy_figure(frame: pd.DataFrame, actuators: ActuatorSet, dt: float,
                   physical: Mapping[str, float]) -> go.Figure:
     """Cumulative energy per actuator over time, and energy and emissions per load (with the
     solver) as bars from the KPIs."""
-    es = energy_series(frame, actuators, dt)
+    es = thin(energy_series(frame, actuators, dt))  # sums over every row, then thinned
     fig = make_subplots(rows=1, cols=2, column_widths=[0.6, 0.4],
                         specs=[[{}, {"secondary_y": True}]],
                         subplot_titles=("cumulative energy", "energy and emissions per load"))
@@ -291,6 +305,7 @@ def solver_figure(frame: pd.DataFrame) -> go.Figure:
 def soft_limit_figure(steps: pd.DataFrame) -> go.Figure:
     """Excess beyond each soft limit per step, in the MPC's slack units (> 0: violated)."""
     fig = go.Figure()
+    steps = thin(steps)
     for col in [c for c in steps.columns if ": excess" in c]:
         fig.add_trace(go.Scatter(x=steps["time"], y=steps[col], name=col.replace(": excess", ""),
                                  mode="lines"))

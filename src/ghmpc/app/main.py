@@ -552,8 +552,9 @@ def results_section() -> None:
         table = league_table({k: runs[k].run.kpis for k in chosen}, physical=True)
         st.table(styled(table))
         dry = runs[chosen[0]].run.model.lettuce.dry_ratio
-        st.plotly_chart(charts.comparison_figure({k: runs[k].run.result.frame for k in chosen},
-                                                 dry), key="compare_chart")
+        st.plotly_chart(charts.comparison_figure(
+            {k: charts.thin(runs[k].run.result.frame) for k in chosen}, dry),
+            key="compare_chart")
     if ss.get("run_view") not in labels:
         ss.run_view = labels[-1]
     view = st.selectbox("Show run", labels, key="run_view")
@@ -565,6 +566,7 @@ def results_section() -> None:
 def run_details(rec: RunRecord) -> None:
     run = rec.run
     s, k, frame = run.settings, run.kpis, run.result.frame
+    drawn = charts.thin(frame)
     phys = k["physical"]
     limits = Limits(co2_max=s.co2_max, t_air_min=s.t_air_min, t_air_max=s.t_air_max,
                     rh_max=s.rh_max)
@@ -591,6 +593,9 @@ def run_details(rec: RunRecord) -> None:
     t_kpi, t_growth, t_climate, t_act, t_energy, t_solver, t_explain, t_dl = st.tabs(
         ["KPIs", "Growth", "Climate", "Actuation", "Energy & CO2", "Solver", "Explanation",
          "Downloads"])
+    if len(drawn) < len(frame):
+        st.caption(f"Charts draw {len(drawn)} of the {len(frame)} rows (evenly spaced); the "
+                   "KPIs and downloads use every row.")
     with t_kpi:
         st.markdown("**KPI table** (as in the paper; EUR, revenues positive, costs negative)")
         st.table(styled(kpi_table(k)))
@@ -599,12 +604,12 @@ def run_details(rec: RunRecord) -> None:
         st.markdown("**Physical figures and limit hours**")
         st.table(styled(extra))
     with t_growth:
-        st.plotly_chart(charts.growth_figure(frame, run.model.lettuce.dry_ratio),
+        st.plotly_chart(charts.growth_figure(drawn, run.model.lettuce.dry_ratio),
                         key=f"growth_{rec.label}")
     with t_climate:
-        st.plotly_chart(charts.climate_figure(frame, limits), key=f"climate_{rec.label}")
+        st.plotly_chart(charts.climate_figure(drawn, limits), key=f"climate_{rec.label}")
     with t_act:
-        st.plotly_chart(charts.actuation_figure(frame), key=f"act_{rec.label}")
+        st.plotly_chart(charts.actuation_figure(drawn), key=f"act_{rec.label}")
         if not rec.choice.is_default:
             parts = [f"{ACTUATOR_LABELS[a]} " + (f"{v['scale_pct']:g} %" if v["enabled"] else "off")
                      for a, v in rec.choice.to_dict().items()]
@@ -616,7 +621,7 @@ def run_details(rec: RunRecord) -> None:
         st.dataframe(_solver_table(k.get("solver", {})), hide_index=True,
                      key=f"solver_table_{rec.label}")
         if s.controller == "nempc":
-            st.plotly_chart(charts.solver_figure(frame), key=f"solver_{rec.label}")
+            st.plotly_chart(charts.solver_figure(drawn), key=f"solver_{rec.label}")
         else:
             st.caption("The rule-based and no-control runs solve no optimisation problem.")
     with t_explain:

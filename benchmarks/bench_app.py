@@ -1,0 +1,142 @@
+"""App benchmark: click-to-plotted-results time of a 1-day economic MPC at 120 s (N = 30) in
+a real browser (Debian chromium driven by Playwright) against ``ghmpc app`` on 127.0.0.1.
+
+Measures, from the click on Run: when the page reports the run finished, and when the results
+(the KPI table and the first result chart) are drawn after switching to the Results tab; and
+the server-side wall time of the run as the app reports it. Writes benchmarks/results/app.json.
+
+Run: .venv/bin/python benchmarks/bench_app.py [--days 1] [--dt 120] [--horizon 30]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+from pathlib import Path
+
+OUT = Path(__file__).parent / "results" / "app.json"
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run",
+                 "--no-proxy-server"]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _wait(url: str, proc: subprocess.Popen[bytes], timeout: float = 90.0) -> None:
+    opener = urllib.request.build_opener(urllib.request.ProxyHandler({}))
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError("the app exited before it was up")
+        try:
+            with opener.open(f"{url}/_stcore/health", timeout=2):
+                return
+        except OSError:
+            time.sleep(0.5)
+    raise RuntimeError("the app did not come up")
+
+
+def bench(days: float, dt: float, horizon: int) -> dict[str, object]:
+    from playwright.sync_api import expect, sync_playwright
+
+    port = _free_port()
+    url = f"http://127.0.0.1:{port}"
+    ghmpc = Path(sys.executable).with_name("ghmpc")
+    with tempfile.TemporaryDirectory(prefix="ghmpc-bench-app-") as home:
+        proc = subprocess.Popen(
+            [str(ghmpc), "app", "--server.port", str(port), "--server.address", "127.0.0.1",
+             "--server.headless", "true", "--server.fileWatcherType", "none"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=home,
+            env={**os.environ, "HOME": home})
+        try:
+            t_start = time.perf_counter()
+            _wait(url, proc)
+            server_up_s = time.perf_counter() - t_start
+            with sync_playwright() as pw:
+                browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True,
+                                             args=CHROMIUM_ARGS)
+                page = browser.new_page(viewport={"width": 1400, "height": 1600})
+                t0 = time.perf_counter()
+                page.goto(url)
+                page.get_by_role("tab", name="4 · Control & run").click()
+                page.get_by_role("button", name="▶ Run").wait_for(timeout=60_000)
+                page_ready_s = time.perf_counter() - t0
+                for label, value in (("Run length [days] (at most 15)", days),
+                                     ("Sampling time [s]", dt), ("Horizon [steps]", horizon)):
+                    box = page.get_by_label(label, exact=True)
+                    box.fill(str(value))
+                    box.press("Enter")
+                    page.wait_for_timeout(500)
+                n_steps = max(1, round(days * 86400 / dt))
+                expect(page.get_by_text(f"{n_steps} steps of {dt:g} s", exact=False)).to_be_visible()
+                t_click = time.perf_counter()
+                page.get_by_role("button", name="▶ Run").click()
+                done = page.get_by_text("finished in", exact=False)
+                expect(done).to_be_visible(timeout=1_800_000)
+                t_finished = time.perf_counter()
+                message = done.inner_text()
+                page.get_by_role("tab", name="Results").click()
+                panel = page.get_by_role("tabpanel", name="Results")
+                kpi = panel.locator("[data-testid='stTable']").filter(has_text="Lettuce profit")
+                expect(kpi.first).to_be_visible(timeout=60_000)
+                chart = panel.locator("[data-testid='stPlotlyChart'] .main-svg").first
+                expect(chart).to_be_visible(timeout=60_000)
+                t_plotted = time.perf_counter()
+                browser.close()
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+    reported = re.search(r"finished in ([^:]+):", message)
+    return {
+        "scenario": {"controller": "nempc", "days": days, "dt_s": dt, "horizon": horizon,
+                     "steps": n_steps, "weather": "offline default", "solver": "ipopt",
+                     "transcription": "multiple_shooting (RunSettings default)"},
+        "server_up_s": server_up_s,
+        "page_ready_s": page_ready_s,
+        "click_to_finished_message_s": t_finished - t_click,
+        "click_to_plotted_results_s": t_plotted - t_click,
+        "app_reported_wall": reported.group(1).strip() if reported else message,
+        "per_step_ms": (t_finished - t_click) / n_steps * 1000.0,
+        "note": "includes the controller build, weather/prices and the page's 1-s polling of "
+                "the background run",
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--days", type=float, default=1.0)
+    parser.add_argument("--dt", type=float, default=120.0)
+    parser.add_argument("--horizon", type=int, default=30)
+    args = parser.parse_args()
+    result = bench(args.days, args.dt, args.horizon)
+    import playwright
+    import streamlit
+
+    result["machine"] = {"platform": platform.platform(), "python": platform.python_version(),
+                         "cpus": os.cpu_count(), "streamlit": streamlit.__version__,
+                         "playwright": getattr(playwright, "__version__", "?"),
+                         "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text(json.dumps(result, indent=2))
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
