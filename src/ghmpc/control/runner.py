@@ -188,14 +188,15 @@ def economic_series(s: RunSettings, weather: WeatherInput) -> tuple[np.ndarray, 
     times = weather.times
     start, end = times[0], times[-1]
     sources: dict[str, Any] = {}
-    ci_frame, ci_meta = data_sources.get_carbon_intensity(start, end, weather.location,
+    ci_frame, ci_meta = data_sources.get_carbon_intensity(start, end, weather.economic_location,
                                                           offline=s.offline)
     sources["carbon_intensity"] = ci_meta.to_dict()
     if s.price_override is not None:
         price = np.full(len(times), float(s.price_override))
         sources["price"] = {"source": f"user override {s.price_override} EUR/kWh", "kind": "user"}
     else:
-        pr_frame, pr_meta = data_sources.get_prices(start, end, weather.location, offline=s.offline)
+        pr_frame, pr_meta = data_sources.get_prices(start, end, weather.economic_location,
+                                                     offline=s.offline)
         price = _hold(pr_frame["price"], times)
         sources["price"] = pr_meta.to_dict()
     ci = _hold(ci_frame["carbon_intensity"], times)

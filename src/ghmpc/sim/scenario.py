@@ -31,6 +31,14 @@ class WeatherInput:
     disturbances: pd.DataFrame  # canonical model disturbances, on the grid
     sources: dict[str, object] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    #: the place the user asked for, when the weather had to come from another site; grid
+    #: carbon intensity and prices belong to this place, the sun to ``location``
+    requested_location: Location | None = None
+
+    @property
+    def economic_location(self) -> Location:
+        """Where prices and grid carbon intensity are looked up."""
+        return self.requested_location or self.location
 
     @property
     def times(self) -> pd.DatetimeIndex:
@@ -80,6 +88,7 @@ def prepare_weather(
     end = start + pd.Timedelta(seconds=dt * n_steps)
     notes: list[str] = []
     sources: dict[str, object] = {}
+    requested: Location | None = None
     if weather_file is not None:
         raw = read_weather_csv(weather_file)
         loc = location or BRATISLAVA
@@ -100,9 +109,11 @@ def prepare_weather(
         sources["weather"] = _meta_dict(meta)
         site_lat = raw.attrs.get("latitude")
         if site_lat is not None and abs(float(site_lat) - loc.latitude) > 0.5:
+            requested = loc
             loc = Location(float(raw.attrs["latitude"]), float(raw.attrs["longitude"]),
                            float(raw.attrs.get("altitude", 0.0)), str(raw.attrs.get("site", "")))
-            notes.append(f"weather fell back to data of another site ({loc.name}); solar geometry uses that site")
+            notes.append(f"weather fell back to data of another site ({loc.name}); solar geometry "
+                         f"uses that site, prices and grid carbon intensity stay those of {requested.name}")
     else:
         if location is not None and (
             abs(location.latitude - TMY_LOCATION.latitude) > 0.5
@@ -123,7 +134,7 @@ def prepare_weather(
                                ("irradiance", "sky_model", "cloud_cover_used", "wind_unit_fed")}
     for n in notes:
         log.warning(n)
-    return WeatherInput(loc, grid, dist, sources, notes)
+    return WeatherInput(loc, grid, dist, sources, notes, requested)
 
 
 def _meta_dict(meta: object) -> dict[str, object]:
