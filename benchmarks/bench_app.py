@@ -125,7 +125,10 @@ def main() -> None:
     parser.add_argument("--dt", type=float, default=120.0)
     parser.add_argument("--horizon", type=int, default=30)
     args = parser.parse_args()
+    load_before = os.getloadavg() if hasattr(os, "getloadavg") else None
     result = bench(args.days, args.dt, args.horizon)
+    result["load_average_1_5_15"] = {"before": load_before,
+                                     "after": os.getloadavg() if load_before else None}
     import playwright
     import streamlit
 
