@@ -76,7 +76,8 @@ def test_online_run_with_failing_apis_never_shows_the_token(planted, tmp_path, c
     """Online, recent period (so ElectricityMaps and ENTSO-E are both asked, with the token),
     Bratislava (an ENTSO-E zone). Every API answers 401 and quotes the token back."""
     caplog.set_level(logging.DEBUG)
-    start = (pd.Timestamp.now(tz="UTC") - pd.Timedelta(hours=3)).floor("h")
+    # recent, and ending in the future whatever the minute: the forecast API is the one asked
+    start = (pd.Timestamp.now(tz="UTC") - pd.Timedelta(hours=1)).floor("h")
     out = tmp_path / "out"
     echo = json.dumps({"message": f"invalid token {planted}", "securityToken": planted})
     with responses.RequestsMock(assert_all_requests_are_fired=False) as mocked:
@@ -94,7 +95,7 @@ def test_online_run_with_failing_apis_never_shows_the_token(planted, tmp_path, c
     assert any("entsoe" in u and planted in u for u in urls), urls
     assert any(h.get("auth-token") == planted for h in headers)
     kpis = json.loads((out / "kpis.json").read_text())
-    assert kpis["sources"]["weather"]["kind"] == "live"
+    assert kpis["sources"]["weather"]["kind"] == "live", kpis["sources"]["weather"].get("fallback_reason")
     for name in ("geocoding", "carbon_intensity", "price"):
         assert kpis["sources"][name]["fallback_used"], name
     assert "401" in kpis["sources"]["price"]["fallback_reason"] + \

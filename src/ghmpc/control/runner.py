@@ -45,6 +45,8 @@ class RunSettings:
     #: comma-separated correction switches turned on on top of ``variant`` (an ablation),
     #: e.g. ``"reciprocal_radiation"`` with ``variant="faithful"``
     corrections: str = ""
+    #: multipliers of the auto-sized actuator maxima [fan, heater, humidifier, co2]; 0 disables
+    actuator_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     co2_cost: bool = True
     solver: str = "ipopt"
     transcription: str = "multiple_shooting"
@@ -70,6 +72,12 @@ class RunSettings:
     rh_max: float = 90.0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.actuator_scale, tuple | list) or len(self.actuator_scale) != 4:
+            raise ParameterError("actuator_scale", self.actuator_scale,
+                                 "4 multipliers [fan, heater, humidifier, co2]")
+        for name, f in zip(("fan", "heater", "humidifier", "co2"), self.actuator_scale, strict=True):
+            check_range(f"actuator_scale[{name}]", f, 0, 2)
+        object.__setattr__(self, "actuator_scale", tuple(float(f) for f in self.actuator_scale))
         if self.controller not in CONTROLLERS:
             raise ParameterError("controller", self.controller, f"one of {list(CONTROLLERS)}")
         check_range("days", self.days, 0, 366, low_open=True, unit="days")
@@ -128,6 +136,12 @@ class RunSettings:
         defaults = cls()
         for key, val in data.items():
             default = getattr(defaults, key)
+            if isinstance(default, tuple):
+                if not isinstance(val, list | tuple) or len(val) != len(default) or not all(
+                        isinstance(v, int | float) and not isinstance(v, bool) for v in val):
+                    raise ParameterError(f"scenario {key}", val, f"a list of {len(default)} numbers")
+                clean[key] = tuple(float(v) for v in val)
+                continue
             # optional fields (default None) take the type of their annotation, e.g. float | None
             want = type(default) if default is not None else _OPTIONAL_TYPES.get(key, object)
             if val is not None and not isinstance(val, want):
@@ -178,7 +192,13 @@ def build_model(s: RunSettings) -> GreenhouseModel:
     v = model_variant(s)
     geo = make_geometry(s.shape, length=s.length, width=s.width, wall_height=s.wall_height,
                         roof_tilt=s.roof_tilt, azimuth=s.azimuth, faithful=not v.true_geometry)
-    return GreenhouseModel(geometry=geo, variant=v)
+    from ghmpc.model import size_actuators
+
+    base = size_actuators(geo)
+    scale = dict(zip(("fan", "heater", "humidifier", "co2"), s.actuator_scale, strict=True))
+    acts = base if all(v == 1.0 for v in scale.values()) else base.with_maxima(
+        **{name: getattr(base, name).max_actuation * f for name, f in scale.items()})
+    return GreenhouseModel(geometry=geo, actuators=acts, variant=v)
 
 
 def economic_series(s: RunSettings, weather: WeatherInput) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
