@@ -39,7 +39,7 @@ def measure(workers: int, days: float) -> dict[str, object]:
                                                       "offline": True},
                             "grid": {"place": PLACES, "controller": ["rule", "none"]}})
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address=None)
+                           host="127.0.0.1", dashboard_address=":0")
     client = Client(cluster)
     try:
         client.run(_warm)

@@ -12,6 +12,7 @@ from ghmpc.experiments.sweep import (
     Task,
     execute,
     run_in_folder,
+    same_settings,
     variant_from_name,
 )
 from ghmpc.model.parameters import FAITHFUL
@@ -45,11 +46,20 @@ def test_faithful_runs_get_the_calm_wind_floor(tmp_path):
     assert stored["run_key"]["wind_floor"] == CALM_WIND_FLOOR
 
 
+def test_same_settings_tolerates_fields_added_later():
+    d = SHORT.to_dict()
+    old = {k: v for k, v in d.items() if k != "corrections"}  # written before the field existed
+    assert same_settings(old, d)
+    assert not same_settings(old, {**d, "corrections": "reciprocal_radiation"})
+    assert not same_settings({**d, "days": 0.5}, d)
+    assert not same_settings(None, d)
+
+
 def test_variant_names():
     assert variant_from_name("faithful") is FAITHFUL
     v = variant_from_name("faithful+reciprocal_radiation")
     assert v.reciprocal_radiation and not v.photosynthetic_uptake
-    with pytest.raises(ValueError, match="faithful\\+<switch>"):
+    with pytest.raises(ValueError, match="<variant>\\+<switch>"):
         variant_from_name("faithful+nonsense")
 
 

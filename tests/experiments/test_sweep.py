@@ -32,6 +32,7 @@ dt = 300.0
 horizon = 2
 offline = true
 start = 2024-07-15
+actuator_scale = [1.0, 1.0, 1.0, 1.0]   # a tuple field, stored as JSON text
 [grid]
 place = ["Bratislava", "Madrid", "Oslo", "Atlantis"]   # Atlantis: not in the offline table
 """
@@ -94,7 +95,7 @@ def cluster():
     from dask.distributed import LocalCluster
 
     c = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                     dashboard_address=None)
+                     dashboard_address=":0")
     yield c
     c.close()
 

@@ -2,9 +2,10 @@
 
 One closed-loop run per (controller, variant): the faithful baseline, ``faithful+<switch>`` for
 every switch of :data:`~ghmpc.model.parameters.CORRECTION_ITEMS`, and ``corrected`` (all on) for
-reference. The table shows each switch's effect on the yield (final fresh weight), the profit
-(*Total*) and the emissions, relative to the faithful baseline of the same controller. Runs go
-to ``DIR/<controller>/<variant>/``, resumable, spread over the dask machinery of
+reference. Each run is ``RunSettings(variant="faithful", corrections=<switch>)``. The table
+shows each switch's effect on the yield (final fresh weight), the profit (*Total*) and the
+emissions, relative to the faithful baseline of the same controller. Runs go to
+``DIR/<controller>/<variant>/``, resumable, spread over the dask machinery of
 :mod:`ghmpc.experiments.sweep`.
 
 Some switches act on one side only: ``increment_objective`` (C5) changes only the NMPC's
@@ -34,7 +35,7 @@ from ghmpc.experiments.report import (
     write_report,
 )
 from ghmpc.experiments.sweep import Outcome, Task, execute, run_in_folder
-from ghmpc.experiments.table import CONTROLLER_TITLES, TABLE_CONTROLLERS
+from ghmpc.experiments.table import CONTROLLER_TITLES, PAPER_SEED_WEIGHT, TABLE_CONTROLLERS
 
 BASELINE = "faithful"
 REFERENCE = "corrected"
@@ -57,7 +58,8 @@ def ablation_variants(switches: Sequence[str] | None = None) -> list[str]:
 
 def ablation_tasks(out: Path, *, days: float, dt: float, horizon: int, controllers: Sequence[str],
                    switches: Sequence[str] | None, start: str, jit: bool, offline: bool,
-                   weather_file: str | None, place: str | None, resume: bool) -> list[Task]:
+                   weather_file: str | None, place: str | None, resume: bool,
+                   seed_weight: float = PAPER_SEED_WEIGHT) -> list[Task]:
     """One task per (controller, variant); NMPC first."""
     from ghmpc.control.runner import RunSettings
 
@@ -66,15 +68,15 @@ def ablation_tasks(out: Path, *, days: float, dt: float, horizon: int, controlle
         if name not in TABLE_CONTROLLERS:
             raise ParameterError("controller", name, f"one of {list(TABLE_CONTROLLERS)}")
         for variant in ablation_variants(switches):
-            base = "corrected" if variant == REFERENCE else "faithful"
-            s = RunSettings(days=days, dt=dt, horizon=horizon, start=start, variant=base, jit=jit,
-                            offline=offline, weather_file=weather_file, place=place,
+            base, _, switch = variant.partition("+")
+            s = RunSettings(days=days, dt=dt, horizon=horizon, start=start, variant=base,
+                            corrections=switch, jit=jit, offline=offline,
+                            weather_file=weather_file, place=place, seed_weight=seed_weight,
                             **TABLE_CONTROLLERS[name])
-            model_variant = variant if variant.startswith("faithful+") else None
             prio = 10 if s.controller == "nempc" else 0
             tasks.append(Task(f"{name}|{variant}", run_in_folder,
                               {"settings": s.to_dict(), "out": str(out / name / variant),
-                               "model_variant": model_variant, "resume": resume}, prio))
+                               "resume": resume}, prio))
     return tasks
 
 
@@ -160,7 +162,7 @@ def run_ablation(out: str | Path, *, days: float = 15.0, dt: float = 120.0, hori
                  controllers: Sequence[str] = ("none", "nempc"), switches: Sequence[str] | None = None,
                  start: str = "2024-10-11T00:00:00Z", jit: bool = False, offline: bool = True,
                  weather_file: str | None = None, place: str | None = None, resume: bool = True,
-                 workers: int = 2, scheduler: str | None = None, processes: bool = True,
+                 seed_weight: float = PAPER_SEED_WEIGHT, workers: int = 2, scheduler: str | None = None, processes: bool = True,
                  command: str = "", on_result: Callable[[Outcome], None] | None = None) -> AblationResult:
     """Run (or reuse) the ablation runs and write ``ablation.csv``, ``ablation.png``,
     ``results.json`` and ``report.md``."""
@@ -168,7 +170,8 @@ def run_ablation(out: str | Path, *, days: float = 15.0, dt: float = 120.0, hori
     t0 = time.perf_counter()
     tasks = ablation_tasks(out, days=days, dt=dt, horizon=horizon, controllers=controllers,
                            switches=switches, start=start, jit=jit, offline=offline,
-                           weather_file=weather_file, place=place, resume=resume)
+                           weather_file=weather_file, place=place, resume=resume,
+                           seed_weight=seed_weight)
     outcomes = execute(tasks, workers=workers, scheduler=scheduler, processes=processes,
                        on_result=on_result)
     wall = time.perf_counter() - t0
@@ -192,7 +195,8 @@ def run_ablation(out: str | Path, *, days: float = 15.0, dt: float = 120.0, hori
         "Ablation: one correction at a time on top of faithful",
         command or f"ghmpc reproduce ablation --days {days:g} --out {out}",
         [f"* {days:g} days from {start} at Ts = {dt:g} s ({n} steps), horizon N = {horizon}; "
-         f"controllers: {', '.join(controllers)}; NLP JIT-compiled: {jit}",
+         f"controllers: {', '.join(controllers)}; NLP JIT-compiled: {jit}; seedlings "
+         f"{seed_weight:g} g/m² fresh weight",
          f"* {len(tasks)} runs; wall time of this call {wall / 60:.1f} min; runs in "
          "`DIR/<controller>/<variant>/` (rerun to reuse them)"])
     lines += _table_lines(table)

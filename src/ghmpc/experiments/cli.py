@@ -27,6 +27,7 @@ Weather_ = Annotated[Path | None, typer.Option(help="weather CSV instead of the 
 Place_ = Annotated[str | None, typer.Option(help="place name (online with cache, offline fallback)")]
 Workers_ = Annotated[int, typer.Option(help="dask worker processes (0: serial, no dask)")]
 Scheduler_ = Annotated[str | None, typer.Option(help="existing dask scheduler, tcp://HOST:PORT")]
+Seed_ = Annotated[float, typer.Option(help="seedling fresh weight [g/m²]; 500 = the reference's initial crop")]
 DEFAULT_START = "2024-10-11T00:00:00Z"
 
 
@@ -62,7 +63,7 @@ def steps_command(
     weather: Weather_ = None,
     place: Place_ = None,
     offline: Offline_ = True,
-    seed_weight: Annotated[float, typer.Option(help="seedling fresh weight [g/m²]")] = 50.0,
+    seed_weight: Seed_ = 500.0,
 ) -> None:
     """Open-loop step responses: each actuator from off to 100 % alone, and no step (SPEC §9.1)."""
     from ghmpc.experiments.report import command_line
@@ -100,6 +101,7 @@ def table_command(
     weather: Weather_ = None,
     place: Place_ = None,
     offline: Offline_ = True,
+    seed_weight: Seed_ = 500.0,
 ) -> None:
     """The paper's 15-day table: no control, NEMPC (CO2 cost), NEMPC (money only), rule-based."""
     from ghmpc.experiments.report import command_line
@@ -109,14 +111,14 @@ def table_command(
     cmd = command_line(["reproduce", "table"], {
         "out": out, "days": days, "dt": dt, "horizon": horizon, "variants": vs, "controllers": cs,
         "workers": workers, "scheduler": scheduler, "resume": resume, "jit": jit, "start": start,
-        "weather": weather, "place": place, "offline": offline})
+        "weather": weather, "place": place, "offline": offline, "seed_weight": seed_weight})
     typer.echo(f"{len(vs) * len(cs)} runs of {days:g} days on "
                f"{scheduler or (f'{workers} workers' if workers else 'this process')}", err=True)
     try:
         res = run_table(out, days=days, dt=dt, horizon=horizon, variants=vs, controllers=cs,
                         start=start, jit=jit, offline=offline,
                         weather_file=str(weather) if weather else None, place=place, resume=resume,
-                        workers=workers, scheduler=scheduler, command=cmd, on_result=_echo_outcome)
+                        seed_weight=seed_weight, workers=workers, scheduler=scheduler, command=cmd, on_result=_echo_outcome)
     except GhmpcError as exc:
         _fail(exc)
         return
@@ -141,6 +143,7 @@ def ablation_command(
     weather: Weather_ = None,
     place: Place_ = None,
     offline: Offline_ = True,
+    seed_weight: Seed_ = 500.0,
 ) -> None:
     """One correction switch at a time on top of faithful: effect on yield, profit and CO2."""
     from ghmpc.experiments.ablation import run_ablation
@@ -151,12 +154,13 @@ def ablation_command(
     cmd = command_line(["reproduce", "ablation"], {
         "out": out, "days": days, "dt": dt, "horizon": horizon, "controllers": cs, "switches": sw,
         "workers": workers, "scheduler": scheduler, "resume": resume, "jit": jit, "start": start,
-        "weather": weather, "place": place, "offline": offline})
+        "weather": weather, "place": place, "offline": offline, "seed_weight": seed_weight})
     try:
         res = run_ablation(out, days=days, dt=dt, horizon=horizon, controllers=cs, switches=sw,
                            start=start, jit=jit, offline=offline,
                            weather_file=str(weather) if weather else None, place=place,
-                           resume=resume, workers=workers, scheduler=scheduler, command=cmd,
+                           resume=resume, seed_weight=seed_weight, workers=workers,
+                           scheduler=scheduler, command=cmd,
                            on_result=_echo_outcome)
     except GhmpcError as exc:
         _fail(exc)

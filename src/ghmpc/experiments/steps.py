@@ -57,7 +57,7 @@ class StepsResult:
 def simulate_steps(variant: str, *, days: float = 1.0, dt: float = 120.0,
                    start: str = "2024-10-11T00:00:00Z", weather_file: str | None = None,
                    place: str | None = None, offline: bool = True,
-                   seed_weight: float = 50.0) -> tuple[dict[str, pd.DataFrame], Any]:
+                   seed_weight: float = 500.0) -> tuple[dict[str, pd.DataFrame], Any]:
     """Trajectories of every :data:`STEPS` entry in one variant (same weather, same spin-up).
 
     A variant without the C1 fixes gets the calm-wind floor
@@ -208,7 +208,7 @@ def plot_steps(frames: Mapping[str, Mapping[str, pd.DataFrame]], path: Path) -> 
 def run_steps(out: str | Path, *, days: float = 1.0, dt: float = 120.0,
               variants: Sequence[str] = ("faithful", "corrected"),
               start: str = "2024-10-11T00:00:00Z", weather_file: str | None = None,
-              place: str | None = None, offline: bool = True, seed_weight: float = 50.0,
+              place: str | None = None, offline: bool = True, seed_weight: float = 500.0,
               command: str = "") -> StepsResult:
     """Run the steps in every variant; write ``growth.csv``, ``claims.json``, trajectories
     (``<variant>/<step>.parquet``), ``steps.png`` and ``report.md``."""

@@ -4,9 +4,8 @@ Two layers:
 
 * **Runs in folders** (:func:`run_in_folder`): one closed-loop scenario written to its own folder
   with :func:`ghmpc.control.runner.run_scenario`'s files; a finished folder is recognised and
-  reused, an unfinished one continues from its checkpoint. :func:`run_with_variant` does the
-  same for a model variant that ``RunSettings`` cannot name (one correction switch on top of
-  ``faithful``, for the ablation).
+  reused, an unfinished one continues from its checkpoint. A model variant without the C1 fixes
+  (``faithful``) gets the calm-wind floor (:data:`CALM_WIND_FLOOR`, :func:`run_with_wind_floor`).
 * **Execution** (:func:`execute`): a list of :class:`Task` on a dask ``LocalCluster`` of
   processes (``n_workers`` workers, one thread each), on an existing cluster (``scheduler``
   address), or serially in this process (``workers=0``). Results are handed to a callback as
@@ -72,15 +71,15 @@ class ConfigError(GhmpcError, ValueError):
 
 # ============================================================================ runs in folders
 def variant_from_name(name: str):  # type: ignore[no-untyped-def]
-    """``faithful``, ``corrected`` or ``faithful+<switch>`` (one correction on top of faithful)."""
-    from ghmpc.model.parameters import CORRECTION_ITEMS, single_correction, variant_by_name
+    """``faithful``, ``corrected`` or ``faithful+<switch>[+<switch>...]`` (corrections on top)."""
+    from ghmpc.control.runner import RunSettings, model_variant
 
-    if name.startswith("faithful+"):
-        switch = name.split("+", 1)[1]
-        if switch not in CORRECTION_ITEMS:
-            raise ParameterError("variant", name, f"faithful+<switch> with a switch in {sorted(CORRECTION_ITEMS)}")
-        return single_correction(switch)
-    return variant_by_name(name)
+    base, _, rest = name.partition("+")
+    try:
+        return model_variant(RunSettings(variant=base, corrections=rest.replace("+", ",")))
+    except ParameterError as exc:
+        raise ParameterError("variant", name, "faithful, corrected, or <variant>+<switch> with "
+                             f"a correction switch ({exc.allowed})") from None
 
 
 #: Smallest wind fed to a model without the C1 fixes, in the unit it is fed in (km/h for the
@@ -90,31 +89,32 @@ def variant_from_name(name: str):  # type: ignore[no-untyped-def]
 CALM_WIND_FLOOR = 0.1
 
 
-def run_settings(settings: Any, out: str | Path | None = None, *, model_variant: str | None = None,
+def wind_floor_for(settings: Any) -> float | None:
+    """:data:`CALM_WIND_FLOOR` for a model variant without ``smooth_numerics``, else None."""
+    from ghmpc.control.runner import model_variant
+
+    return None if model_variant(settings).smooth_numerics else CALM_WIND_FLOOR
+
+
+def run_key_of(settings: Mapping[str, Any], variant_name: str, wind_floor: float | None) -> dict[str, Any]:
+    """The closed loop's resume key: ``run_scenario``'s (the settings), plus the floor if any."""
+    if wind_floor is None:
+        return dict(settings)
+    return {**settings, "model_variant": variant_name, "wind_floor": wind_floor}
+
+
+def run_settings(settings: Any, out: str | Path | None = None, *,
                  wind_floor: float | str | None = "auto", resume: bool = False,
                  progress: Callable[[int, int], None] | None = None, chunk_steps: int = 360) -> Any:
-    """Run one scenario; the official :func:`~ghmpc.control.runner.run_scenario` when it can.
-
-    ``model_variant`` (``faithful+<switch>``) overrides ``settings.variant``; ``wind_floor="auto"``
-    floors the wind at :data:`CALM_WIND_FLOOR` for a variant without ``smooth_numerics``. Either
-    goes through :func:`run_with_variant`; otherwise ``run_scenario`` runs unchanged.
-    """
+    """Run one scenario: :func:`~ghmpc.control.runner.run_scenario` itself, unless the wind has
+    to be floored (``"auto"``: :func:`wind_floor_for`), then :func:`run_with_wind_floor`."""
     from ghmpc.control.runner import run_scenario
 
-    variant = variant_from_name(model_variant or settings.variant)
-    floor = (None if variant.smooth_numerics else CALM_WIND_FLOOR) if wind_floor == "auto" else wind_floor
-    if model_variant is None and floor is None:
+    floor = wind_floor_for(settings) if wind_floor == "auto" else wind_floor
+    if floor is None:
         return run_scenario(settings, out, resume=resume, progress=progress, chunk_steps=chunk_steps)
-    return run_with_variant(settings, variant, out, resume=resume, progress=progress,
-                            chunk_steps=chunk_steps, wind_floor=floor)
-
-
-def run_key_of(settings: Mapping[str, Any], model_variant: str | None,
-               wind_floor: float | None) -> dict[str, Any]:
-    """The closed loop's resume key: the settings, plus what :func:`run_with_variant` adds."""
-    if model_variant is None and wind_floor is None:
-        return dict(settings)
-    return {**settings, "model_variant": model_variant or settings["variant"], "wind_floor": wind_floor}
+    return run_with_wind_floor(settings, float(floor), out, resume=resume, progress=progress,
+                               chunk_steps=chunk_steps)
 
 
 def floor_wind(weather: Any, floor: float) -> int:
@@ -124,36 +124,32 @@ def floor_wind(weather: Any, floor: float) -> int:
     calm = wind < floor
     if calm.any():
         weather.disturbances.loc[calm, "wind"] = floor
+        unit = weather.sources.get("disturbances", {}).get("wind_unit_fed", "")
         weather.notes.append(
-            f"wind raised to {floor:g} (in the unit fed to the model) at {int(calm.sum())} of "
-            f"{len(wind)} grid points: the {weather.sources.get('disturbances', {}).get('wind_unit_fed', '')} "
-            "wind of a model without the C1 fixes has a NaN Jacobian at exactly zero (SPEC §7 C1 c)")
+            f"wind raised to {floor:g} ({unit}) at {int(calm.sum())} of {len(wind)} grid points: "
+            "a model without the C1 fixes has a NaN Jacobian at exactly zero wind (SPEC §7 C1 c)")
     return int(calm.sum())
 
 
-def run_with_variant(settings: Any, variant: Any, out: str | Path | None = None, *,
-                     resume: bool = False, progress: Callable[[int, int], None] | None = None,
-                     chunk_steps: int = 360, wind_floor: float | None = None) -> Any:
-    """:func:`~ghmpc.control.runner.run_scenario` with the model built from ``variant``.
+def run_with_wind_floor(settings: Any, wind_floor: float, out: str | Path | None = None, *,
+                        resume: bool = False, progress: Callable[[int, int], None] | None = None,
+                        chunk_steps: int = 360) -> Any:
+    """:func:`~ghmpc.control.runner.run_scenario`'s pipeline with the wind floored at
+    ``wind_floor`` (:func:`floor_wind`) between the weather and the closed loop.
 
-    ``RunSettings.variant`` names only ``faithful`` and ``corrected``; this runs the same
-    pipeline (weather, prices, carbon intensity, controller, closed loop, KPIs, files) for any
-    :class:`~ghmpc.model.parameters.Variant`, optionally with the wind floored at ``wind_floor``
-    (:func:`floor_wind`). ``settings.variant`` is kept for labels; the variant's name and the
-    floor are recorded in ``kpis["meta"]`` and in the resume key.
+    Same model (``runner.build_model``), prices, carbon intensity, controller, KPIs and files;
+    the floor and the number of floored grid points are recorded in ``kpis["meta"]`` and the
+    floor in the resume key.
     """
     from ghmpc.control import runner
     from ghmpc.control.closed_loop import Series, run_closed_loop
     from ghmpc.control.kpi import compute_kpis
-    from ghmpc.model import GreenhouseModel, make_geometry
     from ghmpc.model.model import N_U
     from ghmpc.sim.openloop import initial_state
     from ghmpc.sim.scenario import parse_start, prepare_weather
 
     s = settings
-    geo = make_geometry(s.shape, length=s.length, width=s.width, wall_height=s.wall_height,
-                        roof_tilt=s.roof_tilt, azimuth=s.azimuth, faithful=not variant.true_geometry)
-    model = GreenhouseModel(geometry=geo, variant=variant)
+    model = runner.build_model(s)
     n = s.n_steps
     location = None
     if s.latitude is not None and s.longitude is not None:
@@ -163,7 +159,7 @@ def run_with_variant(settings: Any, variant: Any, out: str | Path | None = None,
     weather = prepare_weather(model, parse_start(s.start), n + s.horizon + 1, s.dt,
                               weather_file=s.weather_file, location=location, place=s.place,
                               offline=s.offline)
-    calm = floor_wind(weather, wind_floor) if wind_floor is not None else 0
+    calm = floor_wind(weather, wind_floor)
     price, ci, econ_sources = runner.economic_series(s, weather)
     series = Series(weather.times, weather.matrix(), price, ci)
     t0 = time.perf_counter()
@@ -172,7 +168,7 @@ def run_with_variant(settings: Any, variant: Any, out: str | Path | None = None,
     x0 = initial_state(model, weather, np.zeros(N_U), s.dt, seed_fresh_weight=s.seed_weight)
     result = run_closed_loop(model, controller, series, series, n, x0, s.dt, u0=np.zeros(N_U),
                              out_dir=out, resume=resume, chunk_steps=chunk_steps,
-                             run_key=run_key_of(s.to_dict(), variant.name, wind_floor),
+                             run_key=run_key_of(s.to_dict(), model.variant.name, wind_floor),
                              progress=progress)
     frame = result.frame
     cpu = frame["cpu_time_s"].to_numpy(float)[:n] if s.controller == "nempc" else None
@@ -181,7 +177,7 @@ def run_with_variant(settings: Any, variant: Any, out: str | Path | None = None,
                         seed_dry_weight=model.x0(s.seed_weight)[9:11])
     kpis["meta"] = {**kpis.get("meta", {}), "controller": s.controller, "build_s": build_s,
                     "wall_s": result.wall_s, "resumed_from": result.resumed_from,
-                    "model_variant": variant.name, "wind_floor": wind_floor,
+                    "model_variant": model.variant.name, "wind_floor": wind_floor,
                     "calm_grid_points": calm}
     run = runner.ScenarioRun(s, model, weather, result, kpis, {**weather.sources, **econ_sources},
                              build_s)
@@ -190,13 +186,28 @@ def run_with_variant(settings: Any, variant: Any, out: str | Path | None = None,
     return run
 
 
+def _jsonable(v: Any) -> Any:
+    return json.loads(json.dumps(v, default=str))
+
+
 def _same_json(a: Any, b: Any) -> bool:
     return json.dumps(a, sort_keys=True, default=str) == json.dumps(b, sort_keys=True, default=str)
 
 
-def folder_result(out: str | Path, settings: Mapping[str, Any],
-                  model_variant: str | None = None) -> dict[str, Any] | None:
-    # the folder's experiment.json records model_variant as given (None: settings["variant"])
+def same_settings(stored: Mapping[str, Any] | None, current: Mapping[str, Any]) -> bool:
+    """Whether a stored settings dict names the same scenario as ``current``: equal values, a
+    key missing on either side counting as its ``RunSettings`` default (so a folder written
+    before a new field existed still matches while the field has its default)."""
+    from ghmpc.control.runner import RunSettings
+
+    if stored is None:
+        return False
+    defaults = _jsonable(RunSettings().to_dict())
+    a, b = _jsonable(dict(stored)), _jsonable(dict(current))
+    return all(a.get(k, defaults.get(k)) == b.get(k, defaults.get(k)) for k in set(a) | set(b))
+
+
+def folder_result(out: str | Path, settings: Mapping[str, Any]) -> dict[str, Any] | None:
     """The stored summary of a finished run in ``out`` with these settings, or None."""
     out = Path(out)
     done = out / "experiment.json"
@@ -207,64 +218,61 @@ def folder_result(out: str | Path, settings: Mapping[str, Any],
         payload = json.loads((out / "kpis.json").read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError):
         return None
-    if not _same_json(info.get("settings"), dict(settings)) or info.get("model_variant") != model_variant:
+    if not same_settings(info.get("settings"), settings):
         return None
     kpis = {k: payload[k] for k in ("eur", "physical", "limits_hours", "solver", "meta", "total")
             if k in payload}
     return {**info, "kpis": kpis, "sources": payload.get("sources", {}), "skipped": True}
 
 
-def run_in_folder(settings: Mapping[str, Any], out: str | Path, *, model_variant: str | None = None,
-                  resume: bool = True, chunk_steps: int = 360) -> dict[str, Any]:
+def run_in_folder(settings: Mapping[str, Any], out: str | Path, *, resume: bool = True,
+                  chunk_steps: int = 360) -> dict[str, Any]:
     """Run one scenario into ``out`` (resumable) and return a JSON-ready summary.
 
     Parameters
     ----------
     settings
-        A :class:`~ghmpc.control.runner.RunSettings` dict.
+        A :class:`~ghmpc.control.runner.RunSettings` dict (``corrections`` for one switch on top
+        of a variant, as the ablation does).
     out
         The run's folder (``trajectory.parquet``, ``kpis.json``, ``report.md``, checkpoints);
         ``experiment.json`` marks it finished.
-    model_variant
-        None: the variant ``settings["variant"]`` names; otherwise a name for
-        :func:`variant_from_name` (``faithful+<switch>``).
     resume
-        Reuse a finished folder with the same settings, and continue an unfinished one from its
-        checkpoint. False: start again.
+        Reuse a finished folder with the same settings (:func:`same_settings`), and continue an
+        unfinished one from its checkpoint when its resume key is the same. False: start again.
 
     Returns
     -------
-    ``{"out", "settings", "model_variant", "kpis", "sources", "notes", "wall_s", "skipped",
-    "finished"}``.
+    ``{"out", "settings", "variant_name", "kpis", "sources", "notes", "wall_s", "skipped",
+    "finished", "site", "wind_floor"}``.
     """
-    from ghmpc.control.runner import RunSettings
+    from ghmpc.control.runner import RunSettings, model_variant
     from ghmpc.experiments.report import clean_json, json_default
 
     s = RunSettings.from_dict(dict(settings))
     sdict = s.to_dict()
     out = Path(out)
     if resume:
-        stored = folder_result(out, sdict, model_variant)
+        stored = folder_result(out, sdict)
         if stored is not None:
             return stored
-    variant = variant_from_name(model_variant or s.variant)
-    floor = None if variant.smooth_numerics else CALM_WIND_FLOOR
-    run_key = run_key_of(sdict, None if model_variant is None and floor is None else variant.name,
-                         floor)
+    floor = wind_floor_for(s)
+    name = model_variant(s).name
     can_resume = False
     if resume and (out / "run.json").is_file():
         try:
-            can_resume = _same_json(json.loads((out / "run.json").read_text())["run_key"], run_key)
+            stored_key = json.loads((out / "run.json").read_text())["run_key"]
+            can_resume = _same_json(stored_key, run_key_of(sdict, name, floor))
         except (OSError, KeyError, json.JSONDecodeError):
             can_resume = False
     out.mkdir(parents=True, exist_ok=True)
     (out / "experiment.json").unlink(missing_ok=True)
     t0 = time.perf_counter()
     progress = _progress_writer(out / "progress.json")
-    run = run_settings(s, out, model_variant=model_variant, wind_floor=floor, resume=can_resume,
-                       progress=progress, chunk_steps=chunk_steps)
+    run = run_settings(s, out, wind_floor=floor, resume=can_resume, progress=progress,
+                       chunk_steps=chunk_steps)
     info = {
-        "out": str(out), "settings": sdict, "model_variant": model_variant,
+        "out": str(out), "settings": sdict, "variant_name": name,
         "notes": list(run.weather.notes), "wall_s": time.perf_counter() - t0,
         "finished": _now(), "site": run.weather.location.name, "wind_floor": floor,
     }
@@ -337,7 +345,7 @@ def dask_client(scheduler: str | None = None, workers: int = 2, *, processes: bo
         for name in ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.core"):
             logging.getLogger(name).setLevel(logging.WARNING)
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
-                           host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
+                           host="127.0.0.1", dashboard_address=":0", silence_logs=logging.ERROR)
     client = Client(cluster)
     try:
         yield client
@@ -536,7 +544,8 @@ def flatten_kpis(kpis: Mapping[str, Any]) -> dict[str, Any]:
     row: dict[str, Any] = {f"eur_{k}": v for k, v in kpis.get("eur", {}).items()}
     for section, prefix in _SECTION_PREFIX.items():
         for k, v in kpis.get(section, {}).items():
-            row[f"{prefix}{k}"] = json.dumps(v, default=str) if isinstance(v, Mapping | list) else v
+            row[f"{prefix}{k}"] = (json.dumps(v, default=str) if isinstance(v, Mapping | list | tuple)
+                                   else v)
     return row
 
 
@@ -577,7 +586,8 @@ def _settings_types() -> dict[str, str]:
     out = {}
     for f in fields(RunSettings):
         t = str(f.type)
-        out[f.name] = ("bool" if t.startswith("bool") else "int64" if t.startswith("int")
+        out[f.name] = ("string" if t.startswith(("tuple", "list", "dict")) else  # as JSON text
+                       "bool" if t.startswith("bool") else "int64" if t.startswith("int")
                        else "float64" if "float" in t else "string")
     return out
 
@@ -616,7 +626,8 @@ def write_kpi_row(path: Path, row: Mapping[str, Any]) -> Path:
         if pa.types.is_floating(typ) and isinstance(v, int | bool):
             clean[name] = float(v)
         elif pa.types.is_string(typ) and not isinstance(v, str):
-            clean[name] = json.dumps(v, default=str) if isinstance(v, Mapping | list) else str(v)
+            clean[name] = (json.dumps(v, default=str) if isinstance(v, Mapping | list | tuple)
+                           else str(v))
         elif pa.types.is_integer(typ) and isinstance(v, float):
             clean[name] = int(v) if v.is_integer() else None
     table = pa.Table.from_pylist([clean], schema=schema)
@@ -920,5 +931,5 @@ __all__ = [
     "CALM_WIND_FLOOR", "ConfigError", "floor_wind", "Outcome", "SweepConfig", "SweepResult", "Task", "config_from_dict",
     "dask_client", "execute", "expand", "flatten_kpis", "folder_result", "kpi_schema", "load_config",
     "load_kpis", "query_kpis", "run_in_folder", "run_settings", "run_sweep", "run_sweep_scenario",
-    "run_with_variant", "scenario_id", "season_of", "variant_from_name", "write_kpi_row",
+    "run_with_wind_floor", "same_settings", "wind_floor_for", "scenario_id", "season_of", "variant_from_name", "write_kpi_row",
 ]

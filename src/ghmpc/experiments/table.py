@@ -45,6 +45,10 @@ CONTROLLER_TITLES: dict[str, str] = {
     "rule": "Rule-based",
 }
 VARIANTS: tuple[str, ...] = ("faithful", "corrected")
+#: Seedlings of the paper's runs [g m⁻² fresh]: the reference's module-default initial crop
+#: (x_sdw = 15, x_nsdw = 35 g m⁻² dry, SPEC §1.2); its 15-day run grows 49.5 → 641 g m⁻² dry
+#: (SPEC §9.2). ``RunSettings``' own default (50 g m⁻²) is the app's seedling.
+PAPER_SEED_WEIGHT = 500.0
 
 #: The paper's 15-day table [EUR] (Wadinger et al., ECC 2025; SPEC §9.1). It has no seedlings row.
 PAPER_TABLE: dict[str, dict[str, float]] = {
@@ -134,7 +138,8 @@ def relative_changes(kpis: Mapping[str, Mapping[str, Any]]) -> list[dict[str, An
 
 def table_tasks(out: Path, *, days: float, dt: float, horizon: int, variants: Sequence[str],
                 controllers: Sequence[str], start: str, jit: bool, offline: bool,
-                weather_file: str | None, place: str | None, resume: bool) -> list[Task]:
+                weather_file: str | None, place: str | None, resume: bool,
+                seed_weight: float = PAPER_SEED_WEIGHT) -> list[Task]:
     """One :class:`~ghmpc.experiments.sweep.Task` per (variant, controller), NMPC first."""
     from ghmpc.control.runner import RunSettings
 
@@ -147,7 +152,7 @@ def table_tasks(out: Path, *, days: float, dt: float, horizon: int, variants: Se
                 raise ParameterError("controller", name, f"one of {list(TABLE_CONTROLLERS)}")
             s = RunSettings(days=days, dt=dt, horizon=horizon, start=start, variant=variant,
                             jit=jit, offline=offline, weather_file=weather_file, place=place,
-                            **TABLE_CONTROLLERS[name])
+                            seed_weight=seed_weight, **TABLE_CONTROLLERS[name])
             prio = 10 if s.controller == "nempc" else 0
             tasks.append(Task(f"{variant}-{name}", run_in_folder,
                               {"settings": s.to_dict(), "out": str(out / variant / name),
@@ -168,7 +173,8 @@ def run_table(out: str | Path, *, days: float = 15.0, dt: float = 120.0, horizon
               variants: Sequence[str] = VARIANTS, controllers: Sequence[str] = tuple(TABLE_CONTROLLERS),
               start: str = "2024-10-11T00:00:00Z", jit: bool = False, offline: bool = True,
               weather_file: str | None = None, place: str | None = None, resume: bool = False,
-              workers: int = 2, scheduler: str | None = None, processes: bool = True,
+              seed_weight: float = PAPER_SEED_WEIGHT, workers: int = 2,
+              scheduler: str | None = None, processes: bool = True,
               command: str = "", on_result: Callable[[Outcome], None] | None = None) -> TableResult:
     """Run (or reuse) every table run and write ``DIR/report.md``, ``DIR/results.json``,
     ``DIR/table_<variant>.csv`` and figures."""
@@ -178,7 +184,8 @@ def run_table(out: str | Path, *, days: float = 15.0, dt: float = 120.0, horizon
     t0 = time.perf_counter()
     tasks = table_tasks(out, days=days, dt=dt, horizon=horizon, variants=variants,
                         controllers=controllers, start=start, jit=jit, offline=offline,
-                        weather_file=weather_file, place=place, resume=resume)
+                        weather_file=weather_file, place=place, resume=resume,
+                        seed_weight=seed_weight)
     outcomes = execute(tasks, workers=workers, scheduler=scheduler, processes=processes,
                        on_result=on_result)
     wall = time.perf_counter() - t0
@@ -193,7 +200,7 @@ def run_table(out: str | Path, *, days: float = 15.0, dt: float = 120.0, horizon
     report = write_table_report(out, runs, failed, command=command, wall_s=wall, workers=workers,
                                 scheduler=scheduler,
                                 settings={"days": days, "dt": dt, "horizon": horizon, "start": start,
-                                          "jit": jit})
+                                          "jit": jit, "seed_weight": seed_weight})
     return TableResult(out, runs, failed, wall, report)
 
 
@@ -288,7 +295,8 @@ def write_table_report(out: Path, runs: Mapping[str, Mapping[str, Mapping[str, A
         command or f"ghmpc reproduce table --days {settings['days']:g} --out {out}",
         [f"* {settings['days']:g} days from {settings['start']} at Ts = {settings['dt']:g} s "
          f"({n_steps} steps), horizon N = {settings['horizon']}; NLP JIT-compiled: "
-         f"{settings.get('jit')}",
+         f"{settings.get('jit')}; seedlings {settings.get('seed_weight', PAPER_SEED_WEIGHT):g} g/m² "
+         "fresh weight",
          f"* executed on: {where}; wall time of this call {wall_s / 60:.1f} min",
          "* each run: `DIR/<variant>/<controller>/` (trajectory.parquet, kpis.json, report.md); "
          "rerun with `--resume` to reuse finished runs and continue unfinished ones",
@@ -363,6 +371,6 @@ def write_table_report(out: Path, runs: Mapping[str, Mapping[str, Mapping[str, A
 
 
 __all__ = [
-    "COMPARISONS", "CONTROLLER_TITLES", "PAPER_TABLE", "TABLE_CONTROLLERS", "TableResult",
+    "COMPARISONS", "CONTROLLER_TITLES", "PAPER_SEED_WEIGHT", "PAPER_TABLE", "TABLE_CONTROLLERS", "TableResult",
     "metric", "paper_frame", "relative_changes", "run_table", "table_tasks", "write_table_report",
 ]
