@@ -170,7 +170,12 @@ def test_actuators_disable_and_scale(at):
     assert fan["chosen max"] == pytest.approx(2 * fan["auto-sized max"])
     after = float(_metric(at, "Power at full output [kW]").replace(",", ""))
     assert after < before
-    assert any("RunSettings has no actuator fields" in i.value for i in at.info)
+    # the choice travels in the scenario (RunSettings.actuator_scale)
+    from ghmpc.app import layers
+
+    s = layers.with_actuators(layers.make_settings(), layers.ActuatorChoice(
+        enabled=(True, False, True, True), scale_pct=(200.0, 100.0, 100.0, 100.0)))
+    assert s.actuator_scale == (2.0, 0.0, 1.0, 1.0)
 
 
 # ---------------------------------------------------------------------------- layer 4
@@ -259,7 +264,7 @@ def test_changed_actuators_reach_the_run(at):
     rec = at.session_state["runs"]["#1 rule"]
     assert rec.run.model.actuators.heater.max_actuation == 0
     assert rec.run.kpis["physical"]["energy_heater_kwh"] == 0
-    assert any("scenario file cannot hold" in w.value for w in at.warning)
+    assert rec.run.settings.actuator_scale[1] == 0.0  # the scenario file holds the choice
 
 
 # ---------------------------------------------------------------------------- lessons

@@ -3,16 +3,16 @@
 Nothing here imports Streamlit, so every piece can be tested without a browser. The run goes
 through the same public pieces as :func:`ghmpc.control.runner.run_scenario`; when the user
 changed the actuators (which :class:`~ghmpc.control.runner.RunSettings` cannot express yet),
-:func:`run_app_scenario` builds the model with the chosen maxima and runs the same steps.
+:func:`run_app_scenario` runs the scenario with the chosen maxima (RunSettings.actuator_scale).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
 import tempfile
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,7 +30,6 @@ from ghmpc.model.actuators import (
     ACTUATOR_NAMES,
     ACTUATOR_UNITS,
     ActuatorSet,
-    size_actuators,
 )
 from ghmpc.model.geometry import Geometry
 from ghmpc.sim.scenario import WeatherInput
@@ -156,16 +155,10 @@ def actuator_table(auto: ActuatorSet, choice: ActuatorChoice, mean_price: float,
 
 
 def build_app_model(s: RunSettings, choice: ActuatorChoice) -> GreenhouseModel:
-    """The run's model: geometry and variant from ``s``, actuators sized from the geometry and
-    changed by ``choice`` (same as :func:`ghmpc.control.runner.build_model` when unchanged)."""
-    v = variant_by_name(s.variant)
-    geo = build_geometry(s.shape, s.length, s.width, s.wall_height, s.roof_tilt, s.azimuth,
-                         s.variant)
-    model = GreenhouseModel(geometry=geo, variant=v)
-    if choice.is_default:
-        return model
-    auto = size_actuators(geo, c_air=model.constants.c_air, rho_air0=model.constants.rho_air0)
-    return GreenhouseModel(geometry=geo, actuators=choice.apply(auto), variant=v)
+    """The run's model: :func:`ghmpc.control.runner.build_model` with the actuator choice."""
+    from ghmpc.control import runner
+
+    return runner.build_model(with_actuators(s, choice))
 
 
 # ---------------------------------------------------------------------------- layer 4: settings
@@ -295,44 +288,21 @@ ProgressFn = Callable[[int, int], None]
 def run_app_scenario(s: RunSettings, choice: ActuatorChoice | None = None,
                      progress: ProgressFn | None = None,
                      phase: Callable[[str], None] | None = None) -> ScenarioRun:
-    """Run a scenario in memory. Unchanged actuators: exactly
-    :func:`ghmpc.control.runner.run_scenario`. Changed actuators: the same steps with the
-    model of :func:`build_app_model` (RunSettings has no actuator fields yet)."""
+    """Run a scenario in memory: :func:`ghmpc.control.runner.run_scenario` with the actuator
+    choice carried in ``RunSettings.actuator_scale`` (so the scenario file reproduces it)."""
     from ghmpc.control import runner
 
     choice = ActuatorChoice() if choice is None else choice
     say = phase or (lambda _text: None)
-    if choice.is_default:
-        say("preparing weather, prices and the controller")
-        return runner.run_scenario(s, progress=progress)
-    from ghmpc.control.closed_loop import Series, run_closed_loop
-    from ghmpc.control.kpi import compute_kpis
-    from ghmpc.model.model import N_U
-    from ghmpc.sim.openloop import initial_state
-
     say("preparing weather, prices and the controller")
-    model = build_app_model(s, choice)
-    n = s.n_steps
-    weather = scenario_weather(s, model)
-    price, ci, econ_sources = runner.economic_series(s, weather)
-    series = Series(weather.times, weather.matrix(), price, ci)
-    t0 = time.perf_counter()
-    controller = runner.make_controller(s, model)
-    build_s = time.perf_counter() - t0
-    x0 = initial_state(model, weather, np.zeros(N_U), s.dt, seed_fresh_weight=s.seed_weight)
-    say("running")
-    result = run_closed_loop(model, controller, series, series, n, x0, s.dt, u0=np.zeros(N_U),
-                             run_key=s.to_dict(), progress=progress)
-    frame = result.frame
-    cpu = frame["cpu_time_s"].to_numpy(float)[:n] if s.controller == "nempc" else None
-    kpis = compute_kpis(model, frame, s.dt, price[:n], ci[:n], runner.economics_of(s),
-                        runner.limits_of(s), solver_cpu_s=cpu,
-                        seed_dry_weight=model.x0(s.seed_weight)[9:11])
-    kpis["meta"] = {**kpis.get("meta", {}), "controller": s.controller, "build_s": build_s,
-                    "wall_s": result.wall_s, "resumed_from": result.resumed_from,
-                    "actuators": choice.to_dict()}
-    return ScenarioRun(s, model, weather, result, kpis, {**weather.sources, **econ_sources},
-                       build_s)
+    run = runner.run_scenario(with_actuators(s, choice), progress=progress)
+    run.kpis["meta"] = {**run.kpis.get("meta", {}), "actuators": choice.to_dict()}
+    return run
+
+
+def with_actuators(s: RunSettings, choice: ActuatorChoice) -> RunSettings:
+    """The settings with the actuator choice as ``actuator_scale``."""
+    return dataclasses.replace(s, actuator_scale=choice.factors())
 
 
 # ---------------------------------------------------------------------------- downloads

@@ -398,10 +398,6 @@ def layer_actuators(geo: Geometry | None, preview: layers.LocationPreview | None
     st.caption(f"At {price:.4f} EUR/kWh ({price_src}) and {ci:.0f} gCO2eq/kWh ({ci_src}). "
                "Units of the maxima: " + ", ".join(f"{ACTUATOR_LABELS[a]} {ACTUATOR_UNITS[a]}"
                                                    for a in ACTUATOR_NAMES) + ".")
-    if not choice.is_default:
-        st.info("Changed actuators are run by the app's own scenario builder; the scenario "
-                "JSON of such a run does not hold them (RunSettings has no actuator fields "
-                "yet), the KPI JSON does.")
     lesson_links("actuators")
 
 
@@ -669,9 +665,6 @@ def downloads(rec: RunRecord) -> None:
         key=f"dl_scenario_{rec.label}")
     st.caption("Reproduce on the command line: `ghmpc run --scenario "
                f"{slug}_scenario.json --out results/{slug}`.")
-    if not rec.choice.is_default:
-        st.warning("This run changed the actuators, which the scenario file cannot hold yet: "
-                   "`ghmpc run --scenario` will use the auto-sized actuators.")
     if run.settings.weather_file:
         st.warning("The scenario names the uploaded weather file by its temporary path on "
                    "the server; on your machine, pass your own file with `--weather FILE`.")
