@@ -31,6 +31,7 @@ from ghmpc.experiments.report import (
     header_lines,
     json_default,
     pct_change,
+    short_error,
     sources_lines,
     write_report,
 )
@@ -99,13 +100,20 @@ def ablation_table(summaries: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> 
     rows = []
     for ctrl, by_variant in summaries.items():
         base = by_variant.get(BASELINE)
+        if base is not None and "kpis" not in base:
+            base = None
         for variant, summ in by_variant.items():
-            k = summ["kpis"]
             switch = variant.split("+", 1)[1] if "+" in variant else ""
+            item = CORRECTION_ITEMS.get(switch, "none (faithful baseline)" if variant == BASELINE
+                                        else "all (corrected)")
+            if "kpis" not in summ:  # a failed run: its row says so
+                rows.append({"controller": ctrl, "variant": variant, "switch": switch, "item": item,
+                             "status": f"failed: {short_error(summ.get('error'), 200)}"})
+                continue
+            k = summ["kpis"]
             row: dict[str, Any] = {
-                "controller": ctrl, "variant": variant, "switch": switch,
-                "item": CORRECTION_ITEMS.get(switch, "none (faithful baseline)" if variant == BASELINE
-                                             else "all (corrected)"),
+                "controller": ctrl, "variant": variant, "switch": switch, "item": item,
+                "status": "ok",
                 "fresh_weight_g_m2": k["physical"]["fresh_weight_end_g_m2"],
                 "profit_eur": k["eur"]["total"],
                 "emissions_kg": k["physical"]["emissions_total_kg"],
@@ -137,7 +145,8 @@ def plot_ablation(table: pd.DataFrame, path: Path) -> Path:
     fig, axes = plt.subplots(len(ctrls), 3, figsize=(15, 0.45 * len(table) / max(1, len(ctrls)) * len(ctrls) + 2),
                              squeeze=False)
     for i, ctrl in enumerate(ctrls):
-        sub = table[(table["controller"] == ctrl) & (table["variant"] != BASELINE)]
+        sub = table[(table["controller"] == ctrl) & (table["variant"] != BASELINE)
+                    & (table["status"] == "ok")]
         labels = [r["item"] for _, r in sub.iterrows()]
         ys = np.arange(len(sub))
         for j, (col, title) in enumerate((("d_growth_pct", "growth vs faithful [%]"),
@@ -182,6 +191,7 @@ def run_ablation(out: str | Path, *, days: float = 15.0, dt: float = 120.0, hori
         if o.ok:
             summaries.setdefault(ctrl, {})[variant] = o.value
         else:
+            summaries.setdefault(ctrl, {})[variant] = {"error": o.error}
             failed[o.task.key] = o.error
     table = ablation_table(summaries)
     out.mkdir(parents=True, exist_ok=True)
@@ -207,9 +217,12 @@ def run_ablation(out: str | Path, *, days: float = 15.0, dt: float = 120.0, hori
               "`A8 actuator step = Ts` changes only the priced energy and CO2. Variants without "
               "the C1–C3 fixes are fed a calm-wind floor of 0.1 (see the data-source notes). The "
               "switches interact: the sum of the single effects need not equal the `corrected` "
-              "row.", ""]
+              "row. A faithful crop model has poles of the carboxylation conductance near 3.7 °C "
+              "and 41.3 °C air temperature (SPEC §7 C2, fixed by the C1–C3 switch): a run whose "
+              "air crosses one can fail in the plant integration, while the faithful baseline's "
+              "loose integration may step over it.", ""]
     if failed:
-        lines += ["## Failed runs", ""] + [f"* `{k}`: {v.splitlines()[0]}" for k, v in failed.items()] + [""]
+        lines += ["## Failed runs", ""] + [f"* `{k}`: {short_error(v)}" for k, v in failed.items()] + [""]
     srcs = [s.get("sources", {}) for by in summaries.values() for s in by.values()]
     notes = [nt for by in summaries.values() for s in by.values() for nt in s.get("notes", [])]
     lines += sources_lines(srcs, notes)
@@ -224,13 +237,16 @@ def _table_lines(table: pd.DataFrame) -> list[str]:
     if table.empty:
         return ["(no finished runs)", ""]
     for ctrl, sub in table.groupby("controller", sort=False):
-        t = sub.set_index("item")[["variant", "fresh_weight_g_m2", "d_yield_pct", "d_growth_pct",
-                                   "profit_eur", "d_profit_eur", "emissions_kg", "d_emissions_pct",
-                                   "co2_max_ppm"]].copy()
+        cols = ["variant", "fresh_weight_g_m2", "d_yield_pct", "d_growth_pct", "profit_eur",
+                "d_profit_eur", "emissions_kg", "d_emissions_pct", "co2_max_ppm"]
+        t = sub.set_index("item").reindex(columns=cols).copy()
         t.index.name = "correction"
         t.columns = ["variant", "fresh weight [g/m²]", "d yield [%]", "d growth [%]",
                      "profit [EUR]", "d profit [EUR]", "emissions [kg]", "d emissions [%]",
                      "CO2 max [ppm]"]
+        status = sub["status"].fillna("ok").to_numpy()
+        if (status != "ok").any():
+            t["run"] = ["ok" if st == "ok" else "**failed** (see below)" for st in status]
         lines += [f"## {CONTROLLER_TITLES.get(str(ctrl), str(ctrl))}", "", to_markdown(t),
                   "d = change against the faithful row (yield: final fresh weight; growth: final "
                   "minus seedlings; emissions: all electrical loads).", ""]

@@ -45,7 +45,9 @@ def _split(text: str, name: str) -> list[str]:
 
 def _echo_outcome(o) -> None:  # type: ignore[no-untyped-def]
     if not o.ok:
-        typer.secho(f"  {o.task.key}: FAILED: {o.error.splitlines()[0]}", fg=typer.colors.RED, err=True)
+        from ghmpc.experiments.report import short_error
+
+        typer.secho(f"  {o.task.key}: FAILED: {short_error(o.error)}", fg=typer.colors.RED, err=True)
         return
     v = o.value
     k = v.get("kpis", {})
@@ -194,8 +196,10 @@ def sweep_command(
                        f"{row.get('controller')}: total {row.get('eur_total', float('nan')):.2f} EUR "
                        f"({row.get('wall_s', 0.0):.1f} s)", err=True)
         else:
-            first = str(row.get("error") or "").splitlines()[0] if row.get("error") else ""
-            typer.secho(f"  {row['scenario_id']} FAILED: {first}", fg=typer.colors.RED, err=True)
+            from ghmpc.experiments.report import short_error
+
+            typer.secho(f"  {row['scenario_id']} FAILED: {short_error(row.get('error'))}",
+                        fg=typer.colors.RED, err=True)
 
     try:
         cfg = load_config(config)

@@ -127,6 +127,20 @@ def fmt_pct(v: float | None, digits: int = 1) -> str:
     return f"{v:+.{digits}f} %"
 
 
+def short_error(text: str | None, limit: int = 300) -> str:
+    """First line of an error text, plus the solver's own reason when it is further down
+    (CVODES/IPOPT messages put it after a stack of ``Function::call`` lines)."""
+    if not text:
+        return ""
+    lines = [ln.strip() for ln in str(text).splitlines() if ln.strip()]
+    first = lines[0]
+    keys = ("CVode returned", "test failed", "NaN detected", "Invalid_Number", "does not exist",
+            "not found", "no place named")
+    reason = next((ln for ln in lines[1:] if any(k in ln for k in keys)), "")
+    out = f"{first} … {reason}" if reason and reason not in first else first
+    return out[:limit]
+
+
 def json_default(o: object) -> object:
     """``json.dumps`` fallback for numpy scalars and arrays, NaN as null."""
     import numpy as np
@@ -151,5 +165,5 @@ def clean_json(obj: Any) -> Any:
 
 __all__ = [
     "clean_json", "command_line", "fmt_pct", "git_commit", "header_lines", "json_default",
-    "pct_change", "sources_lines", "versions", "write_report",
+    "pct_change", "short_error", "sources_lines", "versions", "write_report",
 ]

@@ -908,8 +908,10 @@ def sweep_report_lines(config: SweepConfig, frame: pd.DataFrame, out: Path, *, c
     bad = frame[frame["status"] != STATUS_OK] if len(frame) else frame
     if not bad.empty:
         lines += ["## Failed scenarios", "", "Rerun with `--retry-failed` to try them again.", ""]
+        from ghmpc.experiments.report import short_error
+
         for _, r in bad.iterrows():
-            first = str(r.get("error") or "").splitlines()[0][:300] if r.get("error") else ""
+            first = short_error(r.get("error"))
             lines.append(f"* `{r['scenario_id']}` ({r.get('label')}, {r.get('start')}, "
                          f"{r.get('controller')}), attempt {r.get('attempt')}: {first}")
         lines.append("")

@@ -27,6 +27,7 @@ from ghmpc.experiments.report import (
     header_lines,
     json_default,
     pct_change,
+    short_error,
     sources_lines,
     write_report,
 )
@@ -364,7 +365,7 @@ def write_table_report(out: Path, runs: Mapping[str, Mapping[str, Mapping[str, A
               "year of another site (see the data sources), so only the directions and rough "
               "sizes of the changes can be compared.", ""]
     if failed:
-        lines += ["## Failed runs", ""] + [f"* `{k}`: {v.splitlines()[0]}" for k, v in failed.items()] + [""]
+        lines += ["## Failed runs", ""] + [f"* `{k}`: {short_error(v)}" for k, v in failed.items()] + [""]
     lines += sources_lines(all_sources, notes)
     (out / "results.json").write_text(json.dumps(clean_json(results), indent=2, default=json_default))
     return write_report(out / "report.md", lines)
