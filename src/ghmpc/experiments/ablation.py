@@ -76,7 +76,7 @@ def ablation_tasks(out: Path, *, days: float, dt: float, horizon: int, controlle
                             **TABLE_CONTROLLERS[name])
             prio = 10 if s.controller == "nempc" else 0
             tasks.append(Task(f"{name}|{variant}", run_in_folder,
-                              {"settings": s.to_dict(), "out": str(out / name / variant),
+                              {"settings": s.to_dict(), "out": str((out / name / variant).resolve()),
                                "resume": resume}, prio))
     return tasks
 

@@ -156,7 +156,7 @@ def table_tasks(out: Path, *, days: float, dt: float, horizon: int, variants: Se
                             seed_weight=seed_weight, **TABLE_CONTROLLERS[name])
             prio = 10 if s.controller == "nempc" else 0
             tasks.append(Task(f"{variant}-{name}", run_in_folder,
-                              {"settings": s.to_dict(), "out": str(out / variant / name),
+                              {"settings": s.to_dict(), "out": str((out / variant / name).resolve()),
                                "resume": resume}, prio))
     return tasks
 
