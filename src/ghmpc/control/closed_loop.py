@@ -221,7 +221,9 @@ def run_closed_loop(
                                   **{f"u{j}": float(u[j]) for j in range(N_U)},
                                   "solve_time_s": dec.solve_time_s, "cpu_time_s": dec.cpu_time_s,
                                   "solver_status": dec.status, "iterations": dec.iterations,
-                                  "converged": dec.converged, "fallback": dec.fallback}
+                                  "converged": dec.converged, "fallback": dec.fallback,
+                                  **{key: float(val) for key, val in (dec.info or {}).items()
+                                     if key.startswith(("lam_", "shadow_"))}}
         try:
             x = sim.step(x, u, plant.disturbances[k])
         except SolverError as exc:
@@ -254,6 +256,8 @@ def run_closed_loop(
     for c in SOLVER_COLUMNS:
         col = raw[c].tolist() + [None]
         frame[c] = pd.Series(col, dtype="object" if c == "solver_status" else None)
+    for c in [c for c in raw.columns if c.startswith(("lam_", "shadow_"))]:
+        frame[c] = pd.Series(raw[c].tolist() + [None], dtype=float)
     frame["price"] = plant.price[: n_steps + 1]
     frame["carbon_intensity"] = plant.carbon_intensity[: n_steps + 1]
     stats = dict(getattr(controller, "stats", {}) or {})

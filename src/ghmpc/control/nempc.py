@@ -467,9 +467,33 @@ class EconomicMPC:
         u = np.clip(wopt[lay.w(0)][:N_U] * 100.0, self.u_min, self.u_max)
         u[self._inactive] = 0.0
         self._u_prev = u.copy()
-        info = {"objective": float(sol["f"])}
+        info = {"objective": float(sol["f"]), **self._shadow_prices(np.array(sol["lam_g"]).ravel())}
         return Decision(u=u, status=status, converged=True, solve_time_s=wall, cpu_time_s=cpu,
                         iterations=iters, info=info)
+
+    def _shadow_prices(self, lam_g: np.ndarray) -> dict[str, float]:
+        """Multipliers of the first interval, in money per physical unit.
+
+        ``lam_<limit>`` [EUR per ppm, K, K, %RH per step]: what relaxing that soft limit by one
+        unit at the end of the first interval would save (0 when the limit is not binding).
+        ``shadow_t_air`` [EUR/K] and ``shadow_co2`` [EUR per kg of CO2 in the greenhouse]: the
+        multipliers of the dynamics for air temperature and CO2 at the end of the first interval,
+        i.e. how much one more kelvin (kilogram) there would lower the cost of the plan
+        (negative: it would raise it).
+        """
+        lay = self._layout
+        n_coll_eq = lay.n_coll  # 3 N_X collocation equations per stage when collocating
+        lim0 = lay.nz + n_coll_eq
+        lim = lam_g[lim0: lim0 + N_S]
+        units = (100.0, 1.0, 1.0, 10.0)  # the limits are scaled per 100 ppm, K, K, 10 %RH
+        names = ("lam_co2_max", "lam_t_air_min", "lam_t_air_max", "lam_rh_max")
+        out = {nm: float(v) / u for nm, v, u in zip(names, lim, units, strict=True)}
+        # gap z_{1} - [x_next, v] = 0: d cost / d x_next = lam; a unit more x_next lowers the
+        # cost by lam (casadi's sign convention: grad f + J^T lam = 0)
+        volume = self.model.geometry.volume  # type: ignore[union-attr]
+        out["shadow_t_air"] = float(lam_g[1]) / X_SCALE[1]
+        out["shadow_co2"] = float(lam_g[8]) / X_SCALE[8] / volume
+        return out
 
     def _solve(self, args: dict[str, object]) -> tuple[dict | None, str, int, bool]:
         try:
