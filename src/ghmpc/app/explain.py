@@ -6,8 +6,10 @@ variables priced in its objective (:mod:`ghmpc.control.nempc`): per interval of 
 1 K, 1 K and 10 %RH. The Lagrange multiplier of a limit at the optimum is the marginal value of
 relaxing it; for a violated limit it equals the slack's marginal penalty
 ``w_lin + 2 · w_quad · s`` EUR per unit per hour, and for a limit that is just met it lies
-between 0 and ``w_lin``. The closed loop does not record the solver's multipliers, so the app
-shows these figures, computed from the trajectory, and says so.
+between 0 and ``w_lin``. The NMPC also records the solver's own multipliers of the first
+interval (``lam_*`` per limit, ``shadow_t_air`` in EUR/K and ``shadow_co2`` in EUR/kg for the
+dynamics; see :meth:`ghmpc.control.nempc.EconomicMPC._shadow_prices`), which the app shows
+next to these figures.
 """
 
 from __future__ import annotations
@@ -60,8 +62,9 @@ def _excess(frame: pd.DataFrame, limits: Limits) -> dict[str, np.ndarray]:
 
 
 def multiplier_columns(frame: pd.DataFrame) -> list[str]:
-    """Columns holding solver multipliers (``lam_*``), if a controller ever records them."""
-    return [c for c in frame.columns if str(c).startswith("lam_")]
+    """Columns holding solver multipliers (``lam_*``, ``shadow_*``), when the controller records
+    them (the NMPC does)."""
+    return [c for c in frame.columns if str(c).startswith(("lam_", "shadow_"))]
 
 
 def soft_limit_steps(frame: pd.DataFrame, limits: Limits,
