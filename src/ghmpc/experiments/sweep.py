@@ -386,19 +386,41 @@ def execute(tasks: Sequence[Task], *, workers: int = 2, scheduler: str | None = 
 
     with dask_client(scheduler, workers, processes=processes) as client:
         suffix = uuid.uuid4().hex[:8]  # keys unique on a shared scheduler
-        futures = {}
-        for t in sorted(tasks, key=lambda t: -t.priority):
+        pending = sorted(tasks, key=lambda t: -t.priority)
+        futures: dict[Any, Task] = {}
+
+        def submit_next() -> Any:
+            t = pending.pop(0)
             fut = client.submit(_call, t.func, t.kwargs, key=f"{t.key}-{suffix}", pure=False,
                                 priority=t.priority)
             futures[fut] = t
-        for fut in as_completed(list(futures)):
-            t = futures[fut]
+            return fut
+
+        # Hand out only as many tasks as there are worker threads, and the next one when one
+        # finishes: submitted all at once, tasks of unknown length are spread over the workers
+        # up front, and a worker that finishes its share early idles while another still has
+        # a queue (observed: 30 min of one idle worker in the 15-day table).
+        slots = max(1, _threads(client))
+        running = as_completed([submit_next() for _ in range(min(slots, len(pending)))])
+        for fut in running:
+            t = futures.pop(fut)
             try:
                 record(Outcome(t, True, fut.result()))
             except Exception as exc:  # noqa: BLE001 - a failed task (or a lost worker) is recorded
                 record(Outcome(t, False, None, _error_text(exc), type(exc).__name__))
             fut.release()
+            free = max(1, _threads(client)) - len(futures)
+            for _ in range(min(max(free, 0), len(pending))):
+                running.add(submit_next())
     return [outcomes[k] for k in keys]
+
+
+def _threads(client: Any) -> int:
+    """Worker threads of the cluster now (workers may join or leave an existing cluster)."""
+    try:
+        return int(sum(client.nthreads().values()))
+    except Exception:  # noqa: BLE001 - a scheduler that cannot answer: one task at a time
+        return 1
 
 
 def _error_text(exc: BaseException, limit: int = 4000) -> str:
