@@ -44,6 +44,8 @@ log = logging.getLogger(__name__)
 X_OFF = np.array([T_K] * 7 + [0.0, 0.0, 0.0, 0.0])
 X_SCALE = np.array([10.0] * 7 + [0.01, 0.001, 10.0, 10.0])
 N_S = 4  # soft-limit slacks: co2 high, t_air low, t_air high, rh high
+#: largest constraint violation (scaled) of an iterate applied at the iteration cap
+FEASIBLE_TOL = 1e-6
 SUCCESS = {"Solve_Succeeded", "Solved_To_Acceptable_Level", "Feasible_Point_Found"}
 RADAU3 = (0.155051025721682, 0.644948974278318, 1.0)
 
@@ -98,8 +100,12 @@ class MPCSettings:
     rate_limit: float | None = None
     slack_weights: tuple[float, float] = (1.0, 1.0)
     tol: float = 1e-6
-    max_iter: int = 150
+    max_iter: int = 80
     jit: bool = False
+    #: ``stagewise``: derivatives assembled from one stage's (compiled with ``jit``); ``expanded``:
+    #: CasADi differentiates the expanded NLP; ``None``: stage-wise with ``jit``, else expanded
+    #: (the faster choice of each, measured). fatrop always differentiates itself.
+    derivatives: Literal["stagewise", "expanded"] | None = None
     hessian: Literal["exact", "limited-memory"] = "exact"
     verbose: bool = False
     #: Extra options passed to the solver plugin (e.g. ``{"mu_oracle": "probing"}`` for IPOPT).
@@ -116,6 +122,8 @@ class MPCSettings:
                                  "'multiple_shooting' or 'collocation'")
         if self.solver not in ("ipopt", "fatrop", "sqp"):
             raise ParameterError("solver", self.solver, "'ipopt', 'fatrop' or 'sqp'")
+        if self.derivatives not in (None, "stagewise", "expanded"):
+            raise ParameterError("derivatives", self.derivatives, "'stagewise', 'expanded' or None")
         if self.hessian not in ("exact", "limited-memory"):
             raise ParameterError("hessian", self.hessian, "'exact' or 'limited-memory'")
         if self.objective not in ("increment", "faithful"):
@@ -308,42 +316,51 @@ class EconomicMPC:
         ng_stage = stage.size1_out(0)
 
         # ---- the horizon (MX), stage-wise variable and constraint order
-        blk = nz + nw
         W = ca.MX.sym("w", lay.size)
         p_z0 = ca.MX.sym("z0", nz)
         p_d = ca.MX.sym("d", N_D, n + 1)
         p_price = ca.MX.sym("price", 1, n)
         p_ci = ca.MX.sym("ci", 1, n)
         P = ca.vertcat(p_z0, ca.vec(p_d), p_price.T, p_ci.T)
-        Wm = ca.reshape(W[: n * blk], blk, n)
-        Z = Wm[:nz, :]
-        Wc = Wm[nz:, :]
-        zN = W[n * blk:]
-        Znext = ca.horzcat(Z[:, 1:], zN) if n > 1 else zN
-        Gm, Jm = stage.map(n)(Z, Wc, Znext, p_d[:, :n], p_price, p_ci)
-        J = ca.sum2(Jm)
-        if not faithful_obj:
-            J = J - w_l * st.tail_s * X_SCALE[9] * growth(zN[:N_X], p_d[:, n])
-        G = ca.vec(Gm)
+        if faithful_obj:
+            terminal = None
+        else:
+            zt = ca.SX.sym("zt", nz)
+            dt_ = ca.SX.sym("dt", N_D)
+            terminal = ca.Function("terminal", [zt, dt_],
+                                   [-w_l * st.tail_s * X_SCALE[9] * growth(zt[:N_X], dt_)])
         lbg, ubg, eq = lbg * n, ubg * n, eq * n
         self._ng_stage = ng_stage
         self._eq = eq
         self._lbg = np.array(lbg)
         self._ubg = np.array(ubg)
-        self._ng = G.shape[0]
-        nlp = {"x": W, "p": P, "f": J, "g": G}
-        # expanded to SX: the fastest interpreted evaluation; with jit the mapped MX problem is
-        # compiled instead (one stage body in C, not N copies)
-        opts: dict[str, object] = {"print_time": False, "expand": not st.jit}
-        if st.jit:
-            opts.update({"jit": True, "compiler": "shell",
-                         "jit_options": {"flags": ["-O1"], "verbose": False}})
+        opts: dict[str, object] = {"print_time": False}
+        stagewise = st.derivatives == "stagewise" or (st.derivatives is None and st.jit)
+        if st.solver == "fatrop" or not stagewise:
+            # interpreted, the expanded SX problem evaluates fastest (measured); fatrop detects
+            # the stage structure itself on it
+            nlp = self._plain_nlp(stage, terminal, W, P, p_d, p_price, p_ci)
+            opts["expand"] = True
+            self.derivatives = "expanded SX, interpreted"
+        else:
+            # the objective and constraints stay expanded SX (cheap to evaluate, and the solver
+            # may differentiate them for its final multipliers); the derivatives IPOPT calls
+            # every iteration are the compiled stage-wise ones
+            nlp = self._plain_nlp(stage, terminal, W, P, p_d, p_price, p_ci)
+            opts["expand"] = True
+            fns, self.derivatives = self._stagewise_derivatives(stage, terminal, W, P, p_d,
+                                                                 p_price, p_ci)
+            opts.update(fns)
+        self._ng = nlp["g"].shape[0]
         if st.solver == "ipopt":
             opts["ipopt"] = {
                 "print_level": 5 if st.verbose else 0, "sb": "yes", "tol": st.tol, "max_iter": st.max_iter,
                 "acceptable_tol": 1e-4, "acceptable_iter": 5, "mu_strategy": "adaptive",
                 **_ipopt_warm_options(),
                 "nlp_scaling_method": "gradient-based", "linear_solver": "mumps",
+                # the problem is scaled by X_SCALE already; MUMPS' own scaling of the KKT
+                # matrix cost 40 % of IPOPT's time for no fewer iterations (measured)
+                "mumps_permuting_scaling": 0, "mumps_scaling": 0,
                 "fixed_variable_treatment": "make_parameter",
                 "hessian_approximation": st.hessian,
                 **st.solver_options,
@@ -383,6 +400,125 @@ class EconomicMPC:
                 hi = np.r_[umax, np.full(N_S, np.inf), np.full(n_coll, np.inf)]
                 lbw[ws], ubw[ws] = lo, hi
         self._lbw, self._ubw = lbw, ubw
+
+    def _plain_nlp(self, stage: ca.Function, terminal: ca.Function | None, W: ca.MX, P: ca.MX,
+                   p_d: ca.MX, p_price: ca.MX, p_ci: ca.MX) -> dict[str, ca.MX]:
+        """The NLP as one mapped MX expression; the solver differentiates it."""
+        lay = self._layout
+        n, nz, blk = lay.n, lay.nz, lay.nz + lay.nw_stage
+        Wm = ca.reshape(W[: n * blk], blk, n)
+        zN = W[n * blk:]
+        Znext = ca.horzcat(Wm[:nz, 1:], zN) if n > 1 else zN
+        Gm, Jm = stage.map(n)(Wm[:nz, :], Wm[nz:, :], Znext, p_d[:, :n], p_price, p_ci)
+        J = ca.sum2(Jm)
+        if terminal is not None:
+            J = J + terminal(zN, p_d[:, n])
+        return {"x": W, "p": P, "f": J, "g": ca.vec(Gm)}
+
+    def _stagewise_derivatives(self, stage: ca.Function, terminal: ca.Function | None,
+                               W: ca.MX, P: ca.MX, p_d: ca.MX, p_price: ca.MX, p_ci: ca.MX
+                               ) -> tuple[dict[str, ca.Function], str]:
+        """The NLP's exact derivatives, written per stage and assembled.
+
+        Stage k's constraints and cost depend only on ``y_k = [z_k, w_k, z_{k+1}]``, a
+        contiguous slice of the decision vector. The gradient, constraint Jacobian and
+        Lagrangian Hessian of one stage are SX Functions (compiled to C with ``jit``), mapped
+        over the horizon; constant 0/1 matrices scatter their nonzeros into the NLP's sparse
+        matrices (the overlapping ``z_{k+1}`` blocks of the Hessian add up). Evaluating them
+        costs a fraction of differentiating the mapped MX graph (measured in
+        ``benchmarks/bench_mpc.py``), and their C is one stage, not N inlined copies.
+        """
+        st, lay = self.settings, self._layout
+        n, nz, blk = lay.n, lay.nz, lay.nz + lay.nw_stage
+        ny = blk + nz
+        ng = stage.size1_out(0)
+        ys = ca.SX.sym("y", ny)
+        d_s, pr_s, ci_s = ca.SX.sym("d", N_D), ca.SX.sym("price"), ca.SX.sym("ci")
+        sig, lam = ca.SX.sym("sigma"), ca.SX.sym("lam", ng)
+        g_s, j_s = stage(ys[:nz], ys[nz:blk], ys[blk:], d_s, pr_s, ci_s)
+        ins = [ys, d_s, pr_s, ci_s]
+        funcs = [
+            ca.Function("ghmpc_fg", ins, [g_s, j_s]),
+            ca.Function("ghmpc_grad", ins, [ca.densify(ca.gradient(j_s, ys))]),
+            ca.Function("ghmpc_jac", ins, [ca.jacobian(g_s, ys)]),
+            ca.Function("ghmpc_hess", [*ins, sig, lam],
+                        [ca.triu(ca.hessian(sig * j_s + ca.dot(lam, g_s), ys)[0])]),
+        ]
+        if terminal is not None:
+            zt, dt_ = ca.SX.sym("zt", nz), ca.SX.sym("dt", N_D)
+            t_s = terminal(zt, dt_)
+            funcs += [ca.Function("ghmpc_term", [zt, dt_], [t_s, ca.densify(ca.gradient(t_s, zt))]),
+                      ca.Function("ghmpc_term_hess", [zt, dt_, sig],
+                                  [ca.triu(ca.hessian(sig * t_s, zt)[0])])]
+        note = "stage-wise, interpreted SX"
+        if st.jit:
+            from ghmpc.control.codegen import compile_functions
+
+            funcs, how = compile_functions(funcs, "nempc_stage")
+            note = f"stage-wise, {how}"
+            if how.startswith("interpreted"):
+                log.warning("MPC derivatives: %s", how)
+        f_fg, f_grad, f_jac, f_hess = funcs[:4]
+
+        # y_k for all stages: one gather of the decision vector
+        idx = np.concatenate([np.arange(k * blk, k * blk + ny) for k in range(n)])
+        Y = ca.reshape(W[idx.tolist()], ny, n)
+        D = p_d[:, :n]
+        zN = W[n * blk:]
+        Gm, Jm = f_fg.map(n)(Y, D, p_price, p_ci)
+        f = ca.sum2(Jm)
+        if terminal is not None:
+            f_t, g_t = funcs[4](zN, p_d[:, n])
+            f = f + f_t
+        G = ca.vec(Gm)
+
+        # gradient: scatter-add of the stage gradients (and the terminal one)
+        rows = [idx]
+        if terminal is not None:
+            rows.append(np.arange(n * blk, n * blk + nz))
+        r = np.concatenate(rows)
+        A = ca.DM(ca.Sparsity.triplet(lay.size, r.size, r.tolist(), list(range(r.size))), 1.0)
+        vals = [ca.vec(f_grad.map(n)(Y, D, p_price, p_ci))]
+        if terminal is not None:
+            vals.append(g_t)
+        grad = ca.mtimes(A, ca.vertcat(*vals))
+
+        # constraint Jacobian: the stages' row blocks are disjoint, so a permutation suffices
+        sp_b = f_jac.sparsity_out(0)
+        bi, bj = (np.array(v) for v in sp_b.get_triplet())
+        ri = np.concatenate([k * ng + bi for k in range(n)])
+        cj = np.concatenate([k * blk + bj for k in range(n)])
+        order = np.lexsort((ri, cj))  # column-major, as casadi stores nonzeros
+        sp_j = ca.Sparsity.triplet(n * ng, lay.size, ri.tolist(), cj.tolist())
+        Jb = f_jac.map(n)(Y, D, p_price, p_ci)
+        jac = ca.MX(sp_j, Jb.nz[order.tolist()])
+
+        # Lagrangian Hessian (upper triangle): overlapping blocks add
+        lam_f = ca.MX.sym("lam_f")
+        lam_g = ca.MX.sym("lam_g", n * ng)
+        sp_h = f_hess.sparsity_out(0)
+        hi, hj = (np.array(v) for v in sp_h.get_triplet())
+        hr = [np.concatenate([k * blk + hi for k in range(n)])]
+        hc = [np.concatenate([k * blk + hj for k in range(n)])]
+        hv = [ca.vec(f_hess.map(n)(Y, D, p_price, p_ci, lam_f, ca.reshape(lam_g, ng, n)).nz[:])]
+        if terminal is not None:
+            ti, tj = (np.array(v) for v in funcs[5].sparsity_out(0).get_triplet())
+            hr.append(n * blk + ti)
+            hc.append(n * blk + tj)
+            hv.append(ca.vec(funcs[5](zN, p_d[:, n], lam_f).nz[:]))
+        hr_a, hc_a = np.concatenate(hr), np.concatenate(hc)
+        sp_hf, where = _pattern_of(lay.size, hr_a, hc_a)
+        S = ca.DM(ca.Sparsity.triplet(sp_hf.nnz(), hr_a.size, where.tolist(),
+                                      list(range(hr_a.size))), 1.0)
+        hess = ca.MX(sp_hf, ca.mtimes(S, ca.vertcat(*hv)))
+
+        fns = {
+            "grad_f": ca.Function("nlp_grad_f", [W, P], [f, grad], ["x", "p"], ["f", "grad_f_x"]),
+            "jac_g": ca.Function("nlp_jac_g", [W, P], [G, jac], ["x", "p"], ["g", "jac_g_x"]),
+            "hess_lag": ca.Function("nlp_hess_l", [W, P, lam_f, lam_g], [hess],
+                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+        }
+        return fns, note
 
     # ------------------------------------------------------------------ controller protocol
     def reset(self, x0: np.ndarray, u_prev: np.ndarray) -> None:
@@ -449,7 +585,15 @@ class EconomicMPC:
         t_wall, t_cpu = time.perf_counter(), time.process_time()
         sol, status, iters, ok = self._solve(args)
         self.stats["solves"] += 1
-        if not ok and self._warm is not None:
+        suboptimal = not ok and self._feasible_at_cap(sol, status, args)
+        if suboptimal:
+            # the iteration cap on a feasible interior iterate: a valid, slightly suboptimal
+            # plan. It is applied (and reported as not converged) instead of paying for a
+            # cold restart that usually ends at the same cap (measured in the 15-day runs:
+            # 1-2 % of the steps, 20-35 % of the solver time)
+            self.stats["suboptimal"] = self.stats.get("suboptimal", 0) + 1
+            status = f"{status} (feasible iterate applied)"
+        elif not ok and self._warm is not None:
             # a warm start can trap the interior point at a tiny barrier parameter:
             # one retry from the cold initial guess before giving up
             self.stats["retries"] = self.stats.get("retries", 0) + 1
@@ -459,7 +603,7 @@ class EconomicMPC:
             status = status2 if ok else f"{status}; cold retry: {status2}"
             iters += iters2
         wall, cpu = time.perf_counter() - t_wall, time.process_time() - t_cpu
-        if not ok or sol is None:
+        if (not ok and not suboptimal) or sol is None:
             return self._fallback(k, status, wall, cpu, iters)
         wopt = np.array(sol["x"]).ravel()
         self._warm = {"x": wopt, "lam_x": np.array(sol["lam_x"]).ravel(),
@@ -468,8 +612,23 @@ class EconomicMPC:
         u[self._inactive] = 0.0
         self._u_prev = u.copy()
         info = {"objective": float(sol["f"]), **self._shadow_prices(np.array(sol["lam_g"]).ravel())}
-        return Decision(u=u, status=status, converged=True, solve_time_s=wall, cpu_time_s=cpu,
+        return Decision(u=u, status=status, converged=ok, solve_time_s=wall, cpu_time_s=cpu,
                         iterations=iters, info=info)
+
+    def _feasible_at_cap(self, sol: dict | None, status: str, args: dict[str, object]) -> bool:
+        """True when the solve stopped at ``max_iter`` on an iterate that satisfies every
+        constraint and bound within ``FEASIBLE_TOL`` (scaled units)."""
+        if sol is None or not status.startswith("Maximum_Iterations_Exceeded"):
+            return False
+        w = np.array(sol["x"]).ravel()
+        g = np.array(sol["g"]).ravel()
+        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(g))):
+            return False
+        viol = max(float(np.max(np.maximum(self._lbg - g, 0.0), initial=0.0)),
+                   float(np.max(np.maximum(g - self._ubg, 0.0), initial=0.0)),
+                   float(np.max(np.maximum(np.asarray(args["lbx"]) - w, 0.0), initial=0.0)),
+                   float(np.max(np.maximum(w - np.asarray(args["ubx"]), 0.0), initial=0.0)))
+        return viol <= FEASIBLE_TOL
 
     def _shadow_prices(self, lam_g: np.ndarray) -> dict[str, float]:
         """Multipliers of the first interval, in money per physical unit.
@@ -550,6 +709,14 @@ def _ipopt_warm_options() -> dict[str, object]:
     previous multipliers at a tiny barrier parameter (warm_start_init_point) made it stall
     whenever the active set changed (measured: 10 failures in 60 steps, against 0 in 720)."""
     return {"bound_push": 1e-4, "bound_frac": 1e-4}
+
+
+def _pattern_of(n: int, rows: np.ndarray, cols: np.ndarray) -> tuple[ca.Sparsity, np.ndarray]:
+    """Sparsity of the union of (row, col) entries and each entry's nonzero index in it."""
+    key = cols.astype(np.int64) * n + rows
+    uniq, where = np.unique(key, return_inverse=True)  # sorted by column, then row
+    sp = ca.Sparsity.triplet(n, n, (uniq % n).tolist(), (uniq // n).tolist())
+    return sp, where
 
 
 def _lagrange_deriv(taus: tuple[float, ...], r: int, t: float) -> float:

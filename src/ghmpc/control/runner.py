@@ -49,7 +49,7 @@ class RunSettings:
     actuator_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     co2_cost: bool = True
     solver: str = "ipopt"
-    transcription: str = "multiple_shooting"
+    transcription: str = "collocation"
     jit: bool = False
     shape: str = "gable"
     length: float = 25.0

@@ -1,0 +1,150 @@
+"""The MPC's stage-wise (compiled) derivatives and the iteration-cap rule.
+
+With ``jit`` the NLP's gradient, constraint Jacobian and Lagrangian Hessian are assembled from
+one stage's SX derivatives compiled to C. They must equal CasADi's own AD of the whole NLP, and
+the controller must decide the same as without ``jit``.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from ghmpc.control.base import Forecast
+from ghmpc.control.codegen import cache_dir, compile_functions
+from ghmpc.control.nempc import FEASIBLE_TOL, EconomicMPC, MPCSettings
+from ghmpc.model import GreenhouseModel
+from ghmpc.sim.openloop import initial_state
+from ghmpc.sim.scenario import DEFAULT_START, prepare_weather
+
+DT = 300.0
+
+
+@pytest.fixture(scope="module")
+def model():
+    return GreenhouseModel()
+
+
+@pytest.fixture(scope="module")
+def weather(model):
+    return prepare_weather(model, DEFAULT_START, 200, DT)
+
+
+@pytest.fixture(autouse=True)
+def _own_cache(tmp_path_factory, monkeypatch):
+    monkeypatch.setenv("GHMPC_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "cache"))
+
+
+def _reference_derivatives(solver: ca.Function, x, p, lam_f, lam_g):
+    W = ca.MX.sym("w", x.shape[0])
+    P = ca.MX.sym("p", p.shape[0])
+    f = solver.get_function("nlp_f")(W, P)
+    g = solver.get_function("nlp_g")(W, P)
+    lf, lg = ca.MX.sym("lf"), ca.MX.sym("lg", lam_g.shape[0])
+    grad = ca.Function("g", [W, P], [ca.gradient(f, W)])(x, p)
+    jac = ca.Function("j", [W, P], [ca.jacobian(g, W)])(x, p)
+    hess = ca.Function("h", [W, P, lf, lg],
+                       [ca.triu(ca.hessian(lf * f + ca.dot(lg, g), W)[0])])(x, p, lam_f, lam_g)
+    return grad, jac, hess
+
+
+@pytest.mark.parametrize("transcription", ["collocation", "multiple_shooting"])
+@pytest.mark.parametrize("objective", ["increment", "faithful"])
+def test_stagewise_derivatives_equal_ad_of_the_whole_nlp(model, transcription, objective):
+    # interpreted stage functions: the assembly is what is checked here (compiling is below)
+    mpc = EconomicMPC(model, MPCSettings(horizon=4, dt=DT, transcription=transcription,
+                                         objective=objective, derivatives="stagewise"))
+    assert mpc.derivatives.startswith("stage-wise")
+    s = mpc.solver
+    rng = np.random.default_rng(1)
+    x = rng.uniform(0.1, 1.0, s.size1_in(s.index_in("x0")))
+    p = rng.uniform(0.1, 1.0, s.size1_in(s.index_in("p")))
+    lam_g = rng.normal(size=s.size1_in(s.index_in("lam_g0")))
+    grad_r, jac_r, hess_r = _reference_derivatives(s, x, p, 0.7, lam_g)
+    f_val, grad = s.get_function("nlp_grad_f")(x, p)
+    g_val, jac = s.get_function("nlp_jac_g")(x, p)
+    hess = s.get_function("nlp_hess_l")(x, p, 0.7, lam_g)
+    assert float(f_val) == pytest.approx(float(s.get_function("nlp_f")(x, p)), rel=1e-12)
+    assert np.allclose(np.array(g_val), np.array(s.get_function("nlp_g")(x, p)), atol=1e-12)
+    scale = max(1.0, float(ca.norm_inf(hess_r)))
+    assert float(ca.norm_inf(grad - grad_r)) < 1e-10
+    assert float(ca.norm_inf(jac - jac_r)) < 1e-10
+    assert float(ca.norm_inf(hess - hess_r)) < 1e-10 * scale
+
+
+def test_compiled_and_interpreted_controllers_decide_alike(model, weather):
+    D = weather.matrix()
+    x0 = initial_state(model, weather, np.zeros(4), DT)
+    us = []
+    for jit in (False, True):
+        mpc = EconomicMPC(model, MPCSettings(horizon=6, dt=DT, jit=jit))
+        mpc.reset(x0, np.zeros(4))
+        dec = mpc.decide(0, x0, Forecast(D[:7], np.full(7, 0.06), np.full(7, 200.0)))
+        assert dec.converged, dec.status
+        us.append(dec.u)
+    assert np.allclose(us[0], us[1], atol=1e-4)
+
+
+def test_compiled_library_is_cached(tmp_path, monkeypatch):
+    monkeypatch.setenv("GHMPC_CACHE_DIR", str(tmp_path))
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("ghmpc_test_sq", [x], [ca.sumsqr(x)])
+    out, note = compile_functions([f], "cache_probe")
+    if note.startswith("interpreted"):
+        pytest.skip(f"no C compiler here: {note}")
+    assert float(out[0]([3.0, 4.0])) == 25.0
+    libs = list(cache_dir().glob("cache_probe-*.so"))
+    assert len(libs) == 1
+    stamp = libs[0].stat().st_mtime_ns
+    out2, _ = compile_functions([f], "cache_probe")  # same source: reused, not rebuilt
+    assert libs[0].stat().st_mtime_ns == stamp
+    assert float(out2[0]([1.0, 2.0])) == 5.0
+
+
+def test_no_compiler_falls_back_to_interpreted(monkeypatch):
+    monkeypatch.setattr("ghmpc.control.codegen.find_compiler", lambda: None)
+    x = ca.SX.sym("x")
+    f = ca.Function("ghmpc_test_id", [x], [2 * x])
+    out, note = compile_functions([f], "nocc")
+    assert out[0] is f and "no C compiler" in note
+
+
+def test_iteration_cap_applies_only_feasible_iterates(model, weather):
+    D = weather.matrix()
+    x0 = initial_state(model, weather, np.zeros(4), DT)
+    mpc = EconomicMPC(model, MPCSettings(horizon=6, dt=DT))
+    mpc.reset(x0, np.zeros(4))
+    fc = Forecast(D[:7], np.full(7, 0.06), np.full(7, 200.0))
+    dec = mpc.decide(0, x0, fc)
+    assert dec.converged
+    w = mpc._warm["x"]
+    g = np.array(mpc.solver.get_function("nlp_g")(w, _params(mpc, x0, fc))).ravel()
+    lbx, ubx = mpc._lbw.copy(), mpc._ubw.copy()
+    args = {"lbx": lbx, "ubx": ubx}
+    sol = {"x": w, "g": g}
+    assert mpc._feasible_at_cap(sol, "Maximum_Iterations_Exceeded", args)
+    assert not mpc._feasible_at_cap(sol, "Infeasible_Problem_Detected", args)
+    bad = g.copy()
+    eq = np.flatnonzero(mpc._lbg == mpc._ubg)[0]
+    bad[eq] += 10 * FEASIBLE_TOL
+    assert not mpc._feasible_at_cap({"x": w, "g": bad}, "Maximum_Iterations_Exceeded", args)
+    # a closed-loop step that hits the cap is applied as "not converged", not as a fallback
+    capped = EconomicMPC(model, MPCSettings(horizon=6, dt=DT, max_iter=1))
+    capped.reset(x0, np.zeros(4))
+    capped.set_state(mpc.get_state())
+    d2 = capped.decide(1, x0, Forecast(D[1:8], np.full(7, 0.06), np.full(7, 200.0)))
+    if "feasible iterate applied" in d2.status:
+        assert not d2.converged and not d2.fallback
+        assert capped.stats["suboptimal"] == 1 and capped.stats["fallbacks"] == 0
+    else:
+        assert d2.converged or d2.fallback
+
+
+def _params(mpc: EconomicMPC, x, fc: Forecast) -> np.ndarray:
+    from ghmpc.control.nempc import X_OFF, X_SCALE
+
+    n = mpc.horizon
+    z0 = np.r_[(np.asarray(x) - X_OFF) / X_SCALE, mpc._u_prev / 100.0]
+    return np.r_[z0, np.asarray(fc.disturbances)[: n + 1].T.ravel(order="F"),
+                 np.asarray(fc.price[:n]), np.asarray(fc.carbon_intensity[:n])]
