@@ -154,7 +154,9 @@ def table_tasks(out: Path, *, days: float, dt: float, horizon: int, variants: Se
             s = RunSettings(days=days, dt=dt, horizon=horizon, start=start, variant=variant,
                             jit=jit, offline=offline, weather_file=weather_file, place=place,
                             seed_weight=seed_weight, **TABLE_CONTROLLERS[name])
-            prio = 10 if s.controller == "nempc" else 0
+            # longest first (the corrected model's NMPC takes about 1.5x the faithful one's):
+            # the makespan on two workers is then close to half the total
+            prio = (20 if variant == "corrected" else 10) if s.controller == "nempc" else 0
             tasks.append(Task(f"{variant}-{name}", run_in_folder,
                               {"settings": s.to_dict(), "out": str((out / variant / name).resolve()),
                                "resume": resume}, prio))
