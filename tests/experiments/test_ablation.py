@@ -55,3 +55,36 @@ def test_unknown_switch_is_named(tmp_path):
                               "--out", str(tmp_path)])
     assert res.exit_code == 2
     assert "reciprocal_radiation" in res.output
+
+
+def test_switch_failing_in_the_plant_is_measured_on_top_of_the_pole_fix():
+    from ghmpc.experiments.ablation import ablation_table, reference_of, retry_variants
+
+    errors = {"none|faithful+vis_in_energy_balance": "SolverError: plant failed at step 1999",
+              "none|faithful+sky_model": "ParameterError: something else",
+              "nempc|faithful+smooth_numerics": "SolverError: plant failed at step 3"}
+    # only plant failures of single switches are retried, and never the pole fix itself
+    assert retry_variants(errors) == {
+        "none": ["faithful+smooth_numerics+vis_in_energy_balance"]}
+    assert reference_of("faithful+smooth_numerics+vis_in_energy_balance") == \
+        "faithful+smooth_numerics"
+    assert reference_of("faithful+sky_model") == "faithful"
+    assert reference_of("corrected") == "faithful"
+
+    def summ(fw, profit, em):
+        return {"kpis": {"physical": {"fresh_weight_end_g_m2": fw, "fresh_weight_start_g_m2": 500.0,
+                                      "emissions_total_kg": em, "energy_total_kwh": 1.0},
+                         "eur": {"total": profit}}}
+
+    t = ablation_table({"none": {
+        "faithful": summ(1400.0, 900.0, 10.0),
+        "faithful+smooth_numerics": summ(1500.0, 950.0, 10.0),
+        "faithful+vis_in_energy_balance": {"error": "plant failed"},
+        "faithful+smooth_numerics+vis_in_energy_balance": summ(1200.0, 700.0, 10.0)}}
+    ).set_index("variant")
+    row = t.loc["faithful+smooth_numerics+vis_in_energy_balance"]
+    assert row["against"] == "faithful+smooth_numerics"
+    assert row["d_profit_eur"] == pytest.approx(-250.0)  # against 950, not against 900
+    assert row["d_growth_pct"] == pytest.approx((700.0 / 1000.0 - 1) * 100)
+    assert "on top of" in row["item"]
+    assert t.loc["faithful+vis_in_energy_balance", "status"].startswith("failed")

@@ -60,18 +60,21 @@ def ablation_variants(switches: Sequence[str] | None = None) -> list[str]:
 def ablation_tasks(out: Path, *, days: float, dt: float, horizon: int, controllers: Sequence[str],
                    switches: Sequence[str] | None, start: str, jit: bool, offline: bool,
                    weather_file: str | None, place: str | None, resume: bool,
-                   seed_weight: float = PAPER_SEED_WEIGHT) -> list[Task]:
-    """One task per (controller, variant); NMPC first."""
+                   seed_weight: float = PAPER_SEED_WEIGHT,
+                   explicit: Sequence[str] | None = None) -> list[Task]:
+    """One task per (controller, variant); NMPC first. ``explicit``: these variants instead of
+    :func:`ablation_variants` (``faithful+a+b`` switches a and b on)."""
     from ghmpc.control.runner import RunSettings
 
     tasks = []
     for name in controllers:
         if name not in TABLE_CONTROLLERS:
             raise ParameterError("controller", name, f"one of {list(TABLE_CONTROLLERS)}")
-        for variant in ablation_variants(switches):
+        variants = ablation_variants(switches) if explicit is None else list(explicit)
+        for variant in variants:
             base, _, switch = variant.partition("+")
             s = RunSettings(days=days, dt=dt, horizon=horizon, start=start, variant=base,
-                            corrections=switch, jit=jit, offline=offline,
+                            corrections=switch.replace("+", ","), jit=jit, offline=offline,
                             weather_file=weather_file, place=place, seed_weight=seed_weight,
                             **TABLE_CONTROLLERS[name])
             prio = 10 if s.controller == "nempc" else 0
@@ -79,6 +82,32 @@ def ablation_tasks(out: Path, *, days: float, dt: float, horizon: int, controlle
                               {"settings": s.to_dict(), "out": str((out / name / variant).resolve()),
                                "resume": resume}, prio))
     return tasks
+
+
+#: Switch under which a single switch is measured again when its run alone fails in the plant:
+#: the faithful crop model's poles (SPEC §7 C2) are removed by the C1-C3 fixes.
+POLE_FIX = "smooth_numerics"
+
+
+def reference_of(variant: str) -> str:
+    """The row a variant is compared with: the faithful baseline for a single switch, the
+    variant without its last switch otherwise (``faithful+smooth_numerics+x`` ->
+    ``faithful+smooth_numerics``)."""
+    if variant == REFERENCE or variant.count("+") <= 1:
+        return BASELINE
+    return variant.rsplit("+", 1)[0]
+
+
+def retry_variants(errors: Mapping[str, str]) -> dict[str, list[str]]:
+    """For single-switch runs that failed in the plant integration (``errors``: task key ->
+    error): the same switch on top of ``faithful+smooth_numerics`` (controller -> variants)."""
+    out: dict[str, list[str]] = {}
+    for key, err in errors.items():
+        ctrl, variant = key.split("|", 1)
+        switch = variant.split("+", 1)[1] if variant.count("+") == 1 else ""
+        if switch and switch != POLE_FIX and "plant" in str(err):
+            out.setdefault(ctrl, []).append(f"{BASELINE}+{POLE_FIX}+{switch}")
+    return out
 
 
 @dataclass
@@ -99,21 +128,24 @@ def ablation_table(summaries: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> 
 
     rows = []
     for ctrl, by_variant in summaries.items():
-        base = by_variant.get(BASELINE)
-        if base is not None and "kpis" not in base:
-            base = None
         for variant, summ in by_variant.items():
-            switch = variant.split("+", 1)[1] if "+" in variant else ""
+            switch = variant.rsplit("+", 1)[1] if "+" in variant else ""
             item = CORRECTION_ITEMS.get(switch, "none (faithful baseline)" if variant == BASELINE
                                         else "all (corrected)")
+            ref = reference_of(variant)
+            if ref != BASELINE:
+                item = f"{item} (on top of {CORRECTION_ITEMS.get(ref.rsplit('+', 1)[1], ref)})"
+            base = by_variant.get(ref)
+            if base is not None and "kpis" not in base:
+                base = None
             if "kpis" not in summ:  # a failed run: its row says so
                 rows.append({"controller": ctrl, "variant": variant, "switch": switch, "item": item,
-                             "status": f"failed: {short_error(summ.get('error'), 200)}"})
+                             "against": ref, "status": f"failed: {short_error(summ.get('error'), 200)}"})
                 continue
             k = summ["kpis"]
             row: dict[str, Any] = {
                 "controller": ctrl, "variant": variant, "switch": switch, "item": item,
-                "status": "ok",
+                "against": ref, "status": "ok",
                 "fresh_weight_g_m2": k["physical"]["fresh_weight_end_g_m2"],
                 "profit_eur": k["eur"]["total"],
                 "emissions_kg": k["physical"]["emissions_total_kg"],
@@ -183,6 +215,17 @@ def run_ablation(out: str | Path, *, days: float = 15.0, dt: float = 120.0, hori
                            seed_weight=seed_weight)
     outcomes = execute(tasks, workers=workers, scheduler=scheduler, processes=processes,
                        on_result=on_result)
+    # a switch whose run alone fails in the plant (the faithful crop model's poles) is measured
+    # again on top of the pole fix, so that its row still says what it changes
+    retry = retry_variants({o.task.key: o.error for o in outcomes if not o.ok})
+    for ctrl, variants in retry.items():
+        more = ablation_tasks(out, days=days, dt=dt, horizon=horizon, controllers=[ctrl],
+                              switches=None, start=start, jit=jit, offline=offline,
+                              weather_file=weather_file, place=place, resume=resume,
+                              seed_weight=seed_weight, explicit=variants)
+        tasks += more
+        outcomes += execute(more, workers=workers, scheduler=scheduler, processes=processes,
+                            on_result=on_result)
     wall = time.perf_counter() - t0
     summaries: dict[str, dict[str, dict[str, Any]]] = {}
     failed: dict[str, str] = {}
@@ -220,7 +263,8 @@ def run_ablation(out: str | Path, *, days: float = 15.0, dt: float = 120.0, hori
               "row. A faithful crop model has poles of the carboxylation conductance near 3.7 °C "
               "and 41.3 °C air temperature (SPEC §7 C2, fixed by the C1–C3 switch): a run whose "
               "air crosses one can fail in the plant integration, while the faithful baseline's "
-              "loose integration may step over it.", ""]
+              "loose integration may step over it. Such a switch is measured again on top of the "
+              "C1–C3 fixes, against the `faithful+smooth_numerics` row (column `against`).", ""]
     if failed:
         lines += ["## Failed runs", ""] + [f"* `{k}`: {short_error(v)}" for k, v in failed.items()] + [""]
     srcs = [s.get("sources", {}) for by in summaries.values() for s in by.values()]
@@ -237,21 +281,21 @@ def _table_lines(table: pd.DataFrame) -> list[str]:
     if table.empty:
         return ["(no finished runs)", ""]
     for ctrl, sub in table.groupby("controller", sort=False):
-        cols = ["variant", "fresh_weight_g_m2", "d_yield_pct", "d_growth_pct", "profit_eur",
+        cols = ["variant", "against", "fresh_weight_g_m2", "d_yield_pct", "d_growth_pct", "profit_eur",
                 "d_profit_eur", "emissions_kg", "d_emissions_pct", "co2_max_ppm"]
         t = sub.set_index("item").reindex(columns=cols).copy()
         t.index.name = "correction"
-        t.columns = ["variant", "fresh weight [g/m²]", "d yield [%]", "d growth [%]",
+        t.columns = ["variant", "against", "fresh weight [g/m²]", "d yield [%]", "d growth [%]",
                      "profit [EUR]", "d profit [EUR]", "emissions [kg]", "d emissions [%]",
                      "CO2 max [ppm]"]
         status = sub["status"].fillna("ok").to_numpy()
         if (status != "ok").any():
             t["run"] = ["ok" if st == "ok" else "**failed** (see below)" for st in status]
         lines += [f"## {CONTROLLER_TITLES.get(str(ctrl), str(ctrl))}", "", to_markdown(t),
-                  "d = change against the faithful row (yield: final fresh weight; growth: final "
+                  "d = change against the row named in `against` (yield: final fresh weight; growth: final "
                   "minus seedlings; emissions: all electrical loads).", ""]
     return lines
 
 
 __all__ = ["AblationResult", "ablation_table", "ablation_tasks", "ablation_variants",
-           "plot_ablation", "run_ablation"]
+           "plot_ablation", "reference_of", "retry_variants", "run_ablation"]
