@@ -5,7 +5,7 @@ Runs the closed loop on the offline default for ``--steps`` steps per configurat
 per-step solve statistics and a breakdown (solver callbacks vs. IPOPT's own linear algebra)
 to benchmarks/results/mpc.json.
 
-Run: .venv/bin/python benchmarks/bench_mpc.py [--steps 240] [--configs coll30,ms30,coll60,coll30jit]
+Run: .venv/bin/python benchmarks/bench_mpc.py [--steps 240] [--configs coll30,coll30jit,coll60jit,ms30jit,fatrop30]
 """
 
 from __future__ import annotations
@@ -32,6 +32,8 @@ CONFIGS = {
     "ms30": dict(horizon=30, transcription="multiple_shooting"),
     "coll60": dict(horizon=60, transcription="collocation"),
     "coll30jit": dict(horizon=30, transcription="collocation", jit=True),
+    "coll60jit": dict(horizon=60, transcription="collocation", jit=True),
+    "ms30jit": dict(horizon=30, transcription="multiple_shooting", jit=True),
     "fatrop30": dict(horizon=30, transcription="collocation", solver="fatrop"),
 }
 
@@ -66,6 +68,8 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
     per_step = run / steps
     return {
         "config": cfg,
+        "derivatives": mpc.derivatives,
+        "load_average_1min_at_end": os.getloadavg()[0],
         "steps": steps,
         "build_s": build,
         "solve_ms": {"median": 1e3 * float(np.median(solve_a)), "mean": 1e3 * float(solve_a.mean()),
@@ -87,7 +91,7 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=240)
-    ap.add_argument("--configs", default="coll30,ms30,coll60")
+    ap.add_argument("--configs", default="coll30,coll30jit,coll60jit")
     args = ap.parse_args()
     results = {}
     for name in args.configs.split(","):

@@ -202,7 +202,7 @@ def run(
     co2_cost: Annotated[bool, typer.Option("--co2-cost/--no-co2-cost",
                                            help="social cost of CO2 in the objective")] = True,
     solver: Annotated[str, typer.Option(help="ipopt | fatrop")] = "ipopt",
-    jit: Annotated[bool, typer.Option(help="compile the NLP with gcc (faster solves)")] = False,
+    jit: Annotated[bool, typer.Option(help="compile the MPC's stage derivatives with the C compiler (about 2x faster solves; cached in ~/.cache/ghmpc)")] = False,
     weather: Annotated[Path | None, typer.Option(help="weather CSV")] = None,
     place: Annotated[str | None, typer.Option(help="place name")] = None,
     start: Annotated[str, typer.Option(help="start time, ISO (UTC)")] = "2024-10-11T00:00:00Z",
@@ -241,7 +241,7 @@ def league(
     controllers: Annotated[str, typer.Option(help="comma-separated: none,rule,nempc,nempc-money")] = "none,rule,nempc",
     variant: Variant_ = "corrected",
     start: Annotated[str, typer.Option(help="start time, ISO (UTC)")] = "2024-10-11T00:00:00Z",
-    jit: Annotated[bool, typer.Option(help="compile the NLP with gcc")] = False,
+    jit: Annotated[bool, typer.Option(help="compile the MPC's stage derivatives with the C compiler (cached)")] = False,
     offline: Annotated[bool, typer.Option(help="never go online")] = True,
     out: Annotated[Path, typer.Option(help="output folder")] = Path("results/league"),
 ) -> None:
@@ -273,10 +273,28 @@ def league(
     typer.echo(f"report: {out / 'league.md'}")
 
 
+class _StderrHandler(logging.StreamHandler):  # type: ignore[type-arg]
+    """Writes to whatever ``sys.stderr`` is at the time of the record (a handler bound to the
+    stderr of its creation broke when the CLI was called in-process more than once)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+
+    @property  # type: ignore[override]
+    def stream(self):  # noqa: ANN201
+        import sys
+
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _value: object) -> None:
+        pass
+
+
 @app.callback()
 def _main(verbose: Annotated[bool, typer.Option("--verbose", "-v")] = False) -> None:
     logging.basicConfig(level=logging.INFO if verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
+                        format="%(levelname)s %(name)s: %(message)s", handlers=[_StderrHandler()])
 
 
 def main() -> None:  # entry point

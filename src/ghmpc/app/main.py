@@ -154,7 +154,15 @@ def settings_from_state() -> RunSettings:
         price_override=float(ss.price_override) if ss.price_override_on else None,
         co2_max=float(ss.co2_max), t_air_min=float(ss.t_air_min), t_air_max=float(ss.t_air_max),
         rh_max=float(ss.rh_max),
+        # the NMPC's derivatives compiled when a C compiler exists (about 2x faster solves)
+        jit=_have_compiler(),
     )
+
+
+def _have_compiler() -> bool:
+    from ghmpc.control.codegen import find_compiler
+
+    return find_compiler() is not None
 
 
 # ---------------------------------------------------------------------------- cached work
