@@ -203,7 +203,12 @@ def test_solver_statistics_from_columns(model):
     assert_allclose(s["iterations_mean"], 25.0)
     assert_allclose(s["converged_share"], 0.75)
     assert s["fallbacks"] == 1
+    assert s["suboptimal_applied"] == 0  # the unconverged step was a fallback
     assert s["status_counts"] == {"Solve_Succeeded": 3, "Maximum_Iterations_Exceeded": 1}
+    # a step applied without converging and without a fallback (an iterate at the cap)
+    extra["fallback"] = [False, False, False, False, None]
+    s = compute_kpis(model, frame_of([[0, 0, 0, 0]] * 4, extra=extra), 300.0, 0.1, 200.0)["solver"]
+    assert s["suboptimal_applied"] == 1 and s["fallbacks"] == 0
     # without the columns only the step count and CPU total
     s = compute_kpis(model, frame_of([[0, 0, 0, 0]]), 300.0, 0.1, 200.0)["solver"]
     assert s == {"steps": 1, "cpu_s_total": 0.0}

@@ -115,6 +115,10 @@ def _solver_stats(frame: pd.DataFrame, n: int, cpu: np.ndarray | None) -> dict[s
             out["converged_share"] = float(c.astype(bool).mean())
     if "fallback" in rows:
         out["fallbacks"] = int(rows["fallback"].dropna().astype(bool).sum())
+        if "converged" in rows:  # applied without converging: an iterate at the iteration cap
+            both = rows[["converged", "fallback"]].dropna()
+            out["suboptimal_applied"] = int((~both["converged"].astype(bool)
+                                             & ~both["fallback"].astype(bool)).sum())
     if "solver_status" in rows:
         counts = rows["solver_status"].dropna().astype(str).value_counts()
         out["status_counts"] = {str(k): int(v) for k, v in counts.items()}
