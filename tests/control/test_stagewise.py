@@ -148,3 +148,36 @@ def _params(mpc: EconomicMPC, x, fc: Forecast) -> np.ndarray:
     z0 = np.r_[(np.asarray(x) - X_OFF) / X_SCALE, mpc._u_prev / 100.0]
     return np.r_[z0, np.asarray(fc.disturbances)[: n + 1].T.ravel(order="F"),
                  np.asarray(fc.price[:n]), np.asarray(fc.carbon_intensity[:n])]
+
+
+def test_damaged_cached_library_is_rebuilt(tmp_path, monkeypatch):
+    monkeypatch.setenv("GHMPC_CACHE_DIR", str(tmp_path))
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("ghmpc_test_dot", [x], [ca.sum1(x)])
+    real = ca.external
+    calls = []
+
+    def flaky(name, path):  # the cached library fails to load once (as a truncated file does)
+        calls.append(path)
+        if len(calls) == 1:
+            raise RuntimeError("cannot open shared object")
+        return real(name, path)
+
+    from ghmpc.control import codegen
+
+    monkeypatch.setattr(codegen.ca, "external", flaky)
+    out, note = compile_functions([f], "damaged_probe")
+    if "no C compiler" in note:
+        pytest.skip(f"no C compiler here: {note}")
+    assert note.startswith("compiled") and len(calls) == 2
+    assert float(out[0]([2.0, 5.0])) == 7.0
+
+
+def test_compiler_error_falls_back_with_the_reason(tmp_path, monkeypatch):
+    monkeypatch.setenv("GHMPC_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr("ghmpc.control.codegen.find_compiler", lambda: "false")  # exits 1
+    x = ca.SX.sym("x")
+    f = ca.Function("ghmpc_test_neg", [x], [-x])
+    out, note = compile_functions([f], "broken_cc")
+    assert out[0] is f and note.startswith("interpreted (compiling failed")
+    assert not list(tmp_path.rglob("*.so"))

@@ -59,22 +59,42 @@ def compile_functions(funcs: list[ca.Function], name: str) -> tuple[list[ca.Func
         src = Path(tmp) / f"{name}.c"
         code = src.read_bytes()
         key = hashlib.sha256(code + " ".join((cc,) + FLAGS).encode()).hexdigest()[:20]
-        target = cache_dir() / f"{name}-{key}.so"
-        if not target.exists():
-            target.parent.mkdir(parents=True, exist_ok=True)
-            part = target.with_suffix(f".{os.getpid()}.tmp")
+        folder = cache_dir()
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError:  # an unwritable home: a per-user temporary cache instead
+            folder = Path(tempfile.gettempdir()) / f"ghmpc-codegen-{os.getuid()}"
+            folder.mkdir(parents=True, exist_ok=True)
+        target = folder / f"{name}-{key}.so"
+        for attempt in (1, 2):
+            if not target.exists():
+                failed = _compile(cc, src, target)
+                if failed:
+                    log.warning("compiling %s failed, using interpreted functions: %s", name,
+                                failed[:300])
+                    return funcs, f"interpreted (compiling failed: {failed[:120]})"
             try:
-                subprocess.run([cc, *FLAGS, str(src), "-o", str(part), "-lm"], check=True,
-                               capture_output=True, text=True, timeout=600)
-                os.replace(part, target)
-            except (subprocess.CalledProcessError, subprocess.TimeoutExpired, OSError) as exc:
-                part.unlink(missing_ok=True)
-                detail = getattr(exc, "stderr", "") or str(exc)
-                log.warning("compiling %s failed, using interpreted functions: %s", name,
-                            detail.strip()[:300])
-                return funcs, f"interpreted (compiling failed: {detail.strip()[:120]})"
-    out = [ca.external(f.name(), str(target)) for f in funcs]
-    return out, f"compiled ({target.name})"
+                out = [ca.external(f.name(), str(target)) for f in funcs]
+            except RuntimeError as exc:  # a damaged library in the cache: build it again once
+                target.unlink(missing_ok=True)
+                if attempt == 2:
+                    return funcs, f"interpreted (loading failed: {str(exc)[:120]})"
+                continue
+            return out, f"compiled ({target.name})"
+    return funcs, "interpreted"  # pragma: no cover - the loop always returns
+
+
+def _compile(cc: str, src: Path, target: Path) -> str:
+    """Compile ``src`` into ``target`` atomically; the error text, or "" on success."""
+    part = target.with_suffix(f".{os.getpid()}.tmp")
+    try:
+        subprocess.run([cc, *FLAGS, str(src), "-o", str(part), "-lm"], check=True,
+                       capture_output=True, text=True, timeout=600)
+        os.replace(part, target)
+    except (subprocess.CalledProcessError, subprocess.TimeoutExpired, OSError) as exc:
+        part.unlink(missing_ok=True)
+        return (getattr(exc, "stderr", "") or str(exc)).strip() or type(exc).__name__
+    return ""
 
 
 __all__ = ["cache_dir", "compile_functions", "find_compiler"]
