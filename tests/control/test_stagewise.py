@@ -181,3 +181,18 @@ def test_compiler_error_falls_back_with_the_reason(tmp_path, monkeypatch):
     out, note = compile_functions([f], "broken_cc")
     assert out[0] is f and note.startswith("interpreted (compiling failed")
     assert not list(tmp_path.rglob("*.so"))
+
+
+def test_fatrop_solves_the_same_problem_and_says_so(model, weather):
+    D = weather.matrix()
+    x0 = initial_state(model, weather, np.zeros(4), DT)
+    fc = Forecast(D[:5], np.full(5, 0.06), np.full(5, 200.0))
+    obj = {}
+    for solver in ("ipopt", "fatrop"):
+        mpc = EconomicMPC(model, MPCSettings(horizon=4, dt=DT, solver=solver))
+        mpc.reset(x0, np.zeros(4))
+        dec = mpc.decide(0, x0, fc)
+        assert dec.converged, dec.status
+        assert not dec.status.isdigit()  # a readable status, not fatrop's bare code
+        obj[solver] = dec.info["objective"]
+    assert obj["fatrop"] == pytest.approx(obj["ipopt"], rel=1e-3, abs=1e-4)

@@ -663,6 +663,8 @@ class EconomicMPC:
         status = str(st.get("return_status", "unknown"))
         iters = int(st.get("iter_count", 0))
         ok = bool(st.get("success", False)) or status in SUCCESS
+        if status.lstrip("-").isdigit():  # fatrop reports a bare return code
+            status = f"{'Solve_Succeeded' if ok else 'failed'} ({self.settings.solver} code {status})"
         if ok and not np.all(np.isfinite(np.array(sol["x"]).ravel())):
             ok, status = False, f"{status} (non-finite solution)"
         return sol, status, iters, ok
