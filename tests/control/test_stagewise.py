@@ -129,16 +129,30 @@ def test_iteration_cap_applies_only_feasible_iterates(model, weather):
     eq = np.flatnonzero(mpc._lbg == mpc._ubg)[0]
     bad[eq] += 10 * FEASIBLE_TOL
     assert not mpc._feasible_at_cap({"x": w, "g": bad}, "Maximum_Iterations_Exceeded", args)
-    # a closed-loop step that hits the cap is applied as "not converged", not as a fallback
-    capped = EconomicMPC(model, MPCSettings(horizon=6, dt=DT, max_iter=1))
-    capped.reset(x0, np.zeros(4))
-    capped.set_state(mpc.get_state())
-    d2 = capped.decide(1, x0, Forecast(D[1:8], np.full(7, 0.06), np.full(7, 200.0)))
-    if "feasible iterate applied" in d2.status:
-        assert not d2.converged and not d2.fallback
-        assert capped.stats["suboptimal"] == 1 and capped.stats["fallbacks"] == 0
-    else:
-        assert d2.converged or d2.fallback
+    # decide(): a solve reported at the cap on a feasible iterate is applied as it is, with no
+    # cold retry; the same report on an infeasible iterate is retried and falls back
+    for feasible in (True, False):
+        capped = EconomicMPC(model, MPCSettings(horizon=6, dt=DT))
+        capped.reset(x0, np.zeros(4))
+        capped.set_state(mpc.get_state())
+        real = capped._solve
+
+        def at_cap(args, real=real, feasible=feasible):
+            sol, _status, iters, _ok = real(args)
+            if sol is not None and not feasible:
+                sol = {**sol, "g": sol["g"] + 1.0}  # every constraint violated
+            return sol, "Maximum_Iterations_Exceeded", iters, False
+
+        capped._solve = at_cap
+        d2 = capped.decide(1, x0, Forecast(D[1:8], np.full(7, 0.06), np.full(7, 200.0)))
+        assert not d2.converged
+        if feasible:
+            assert "feasible iterate applied" in d2.status and not d2.fallback
+            assert capped.stats["suboptimal"] == 1 and capped.stats.get("retries", 0) == 0
+            assert capped._warm is not None  # the applied iterate is the next warm start
+        else:
+            assert d2.fallback and "cold retry" in d2.status
+            assert capped.stats.get("suboptimal", 0) == 0 and capped.stats["retries"] == 1
 
 
 def _params(mpc: EconomicMPC, x, fc: Forecast) -> np.ndarray:
@@ -196,3 +210,11 @@ def test_fatrop_solves_the_same_problem_and_says_so(model, weather):
         assert not dec.status.isdigit()  # a readable status, not fatrop's bare code
         obj[solver] = dec.info["objective"]
     assert obj["fatrop"] == pytest.approx(obj["ipopt"], rel=1e-3, abs=1e-4)
+
+
+def test_jit_without_a_compiler_keeps_the_faster_expanded_derivatives(model, monkeypatch):
+    monkeypatch.setattr("ghmpc.control.codegen.find_compiler", lambda: None)
+    mpc = EconomicMPC(model, MPCSettings(horizon=3, dt=DT, jit=True))
+    assert mpc.derivatives.startswith("expanded SX") and "no C compiler" in mpc.derivatives
+    forced = EconomicMPC(model, MPCSettings(horizon=3, dt=DT, jit=True, derivatives="stagewise"))
+    assert forced.derivatives.startswith("stage-wise, interpreted")

@@ -66,22 +66,20 @@ def compile_functions(funcs: list[ca.Function], name: str) -> tuple[list[ca.Func
             folder = Path(tempfile.gettempdir()) / f"ghmpc-codegen-{os.getuid()}"
             folder.mkdir(parents=True, exist_ok=True)
         target = folder / f"{name}-{key}.so"
-        for attempt in (1, 2):
-            if not target.exists():
-                failed = _compile(cc, src, target)
-                if failed:
-                    log.warning("compiling %s failed, using interpreted functions: %s", name,
-                                failed[:300])
-                    return funcs, f"interpreted (compiling failed: {failed[:120]})"
+        error = ""
+        for _attempt in (1, 2):  # a damaged library in the cache is built again once
+            failed = "" if target.exists() else _compile(cc, src, target)
+            if failed:
+                log.warning("compiling %s failed, using interpreted functions: %s", name,
+                            failed[:300])
+                return funcs, f"interpreted (compiling failed: {failed[:120]})"
             try:
-                out = [ca.external(f.name(), str(target)) for f in funcs]
-            except RuntimeError as exc:  # a damaged library in the cache: build it again once
+                return [ca.external(f.name(), str(target)) for f in funcs], \
+                    f"compiled ({target.name})"
+            except RuntimeError as exc:
                 target.unlink(missing_ok=True)
-                if attempt == 2:
-                    return funcs, f"interpreted (loading failed: {str(exc)[:120]})"
-                continue
-            return out, f"compiled ({target.name})"
-    return funcs, "interpreted"  # pragma: no cover - the loop always returns
+                error = str(exc)
+        return funcs, f"interpreted (loading failed: {error[:120]})"
 
 
 def _compile(cc: str, src: Path, target: Path) -> str:

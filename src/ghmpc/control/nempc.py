@@ -335,22 +335,23 @@ class EconomicMPC:
         self._lbg = np.array(lbg)
         self._ubg = np.array(ubg)
         opts: dict[str, object] = {"print_time": False}
+        # the objective and constraints are always the expanded SX problem (the fastest
+        # interpreted evaluation, and the solver may differentiate them for its final
+        # multipliers; fatrop detects the stage structure on it)
+        nlp = self._plain_nlp(stage, terminal, W, P, p_d, p_price, p_ci)
+        opts["expand"] = True
+        self.derivatives = "expanded SX, interpreted"
         stagewise = st.derivatives == "stagewise" or (st.derivatives is None and st.jit)
-        if st.solver == "fatrop" or not stagewise:
-            # interpreted, the expanded SX problem evaluates fastest (measured); fatrop detects
-            # the stage structure itself on it
-            nlp = self._plain_nlp(stage, terminal, W, P, p_d, p_price, p_ci)
-            opts["expand"] = True
-            self.derivatives = "expanded SX, interpreted"
-        else:
-            # the objective and constraints stay expanded SX (cheap to evaluate, and the solver
-            # may differentiate them for its final multipliers); the derivatives IPOPT calls
-            # every iteration are the compiled stage-wise ones
-            nlp = self._plain_nlp(stage, terminal, W, P, p_d, p_price, p_ci)
-            opts["expand"] = True
-            fns, self.derivatives = self._stagewise_derivatives(stage, terminal, W, P, p_d,
-                                                                 p_price, p_ci)
-            opts.update(fns)
+        if stagewise and st.solver != "fatrop":
+            fns, note = self._stagewise_derivatives(stage, terminal, W, P, p_d, p_price, p_ci)
+            if st.derivatives is None and note.startswith("stage-wise, interpreted"):
+                # compiling failed: interpreted stage maps are slower than the expanded SX
+                # derivatives (107 against 71 ms per solve, measured), so keep those
+                log.warning("MPC derivatives: %s; using the expanded SX derivatives", note)
+                self.derivatives = f"expanded SX, interpreted ({note})"
+            else:
+                opts.update(fns)
+                self.derivatives = note
         self._ng = nlp["g"].shape[0]
         if st.solver == "ipopt":
             opts["ipopt"] = {
@@ -456,8 +457,6 @@ class EconomicMPC:
 
             funcs, how = compile_functions(funcs, "nempc_stage")
             note = f"stage-wise, {how}"
-            if how.startswith("interpreted"):
-                log.warning("MPC derivatives: %s", how)
         f_fg, f_grad, f_jac, f_hess = funcs[:4]
 
         # y_k for all stages: one gather of the decision vector
