@@ -18,6 +18,7 @@ import json
 import os
 import platform
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -31,9 +32,14 @@ from ghmpc.sim.simulator import PlantSimulator
 
 OUT = Path(__file__).parent / "results" / "mpc.json"
 CONFIGS = {
-    # the defaults of `ghmpc run` (IPOPT, collocation, compiled where a compiler is found)
-    "ref30": dict(horizon=30),
-    "default60": dict(horizon=60),
+    # the defaults of `ghmpc run` (the fast path: structured SQP + HPIPM, IPOPT as its start
+    # and fallback; collocation, compiled where a compiler is found)
+    "fast30": dict(horizon=30),
+    "fast60": dict(horizon=60),
+    # the IPOPT reference path (`--solver ipopt`)
+    "ref30": dict(horizon=30, solver="ipopt"),
+    "ref60": dict(horizon=60, solver="ipopt"),
+    "default60": dict(horizon=60, solver="ipopt"),
     "coll30": dict(horizon=30, transcription="collocation"),
     "ms30": dict(horizon=30, transcription="multiple_shooting"),
     "coll60": dict(horizon=60, transcription="collocation"),
@@ -58,7 +64,7 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
     sim = PlantSimulator(model, dt, rtol=1e-7, atol=1e-7)
     mpc.reset(x, np.zeros(4))
     load_start = os.getloadavg()[0]
-    solve, cpu, iters, conv, evals, plant = [], [], [], [], [], []
+    solve, cpu, iters, conv, evals, plant, status = [], [], [], [], [], [], []
     t_run = time.perf_counter()
     for k in range(steps):
         fc = Forecast(D[k: k + n_h + 1], np.full(n_h + 1, 0.0612), np.full(n_h + 1, 200.0))
@@ -69,6 +75,7 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
         cpu.append(dec.cpu_time_s)
         iters.append(dec.iterations)
         conv.append(dec.converged)
+        status.append(dec.status)
         t_p = time.perf_counter()
         x = sim.step(x, dec.u, D[k])
         plant.append(time.perf_counter() - t_p)
@@ -91,6 +98,15 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
                        "max": int(np.max(iters))},
         "converged_share": float(np.mean(conv)),
         "retries": int(mpc.stats.get("retries", 0)),
+        # the fast path: steps IPOPT solved (the cold start, and SQP steps handed over)
+        "ipopt_starts": int(mpc.stats.get("ipopt_starts", 0)),
+        "ipopt_fallbacks": int(mpc.stats.get("ipopt_fallbacks", 0)),
+        "statuses": dict(Counter(status)),
+        # without the first step (the cold start: IPOPT from the rolled-out guess)
+        "solve_ms_after_first_step": {
+            "median": 1e3 * float(np.median(solve_a[1:])),
+            "p99": 1e3 * float(np.percentile(solve_a[1:], 99)),
+            "max": 1e3 * float(solve_a[1:].max())},
         "breakdown_ms_per_step": {
             "model_and_derivative_evaluations": 1e3 * float(np.mean(evals)),
             "solver_internal": 1e3 * float(np.mean(solve_a) - np.mean(evals)),

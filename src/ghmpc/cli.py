@@ -199,8 +199,6 @@ def _settings_from_options(scenario: Path | None, given: dict[str, Any]) -> Any:
         if not isinstance(base, dict):
             raise typer.BadParameter(f"scenario file {p}: expected a JSON object")
     base.update(given)  # command-line options override the file
-    if base.get("solver") == "hpipm":  # the structured SQP solves the RK4-shooting NLP only
-        base.setdefault("transcription", "multiple_shooting")
     return RunSettings.from_dict(base)
 
 

@@ -217,7 +217,8 @@ def test_shadow_prices_are_the_dynamics_multipliers_at_the_interval_end(model):
     x0 = initial_state(model, weather, np.zeros(4), dt)
     out = {}
     for tr in ("multiple_shooting", "collocation"):
-        mpc = EconomicMPC(model, MPCSettings(horizon=n, dt=dt, transcription=tr, substeps=4))
+        mpc = EconomicMPC(model, MPCSettings(horizon=n, dt=dt, transcription=tr, substeps=4,
+                                             solver="ipopt"))
         mpc.reset(x0, np.zeros(4))
         dec = mpc.decide(0, x0, Forecast(D[: n + 1], np.full(n + 1, 0.0612),
                                          np.full(n + 1, 200.0)))

@@ -1,14 +1,14 @@
-"""The structured SQP (SQP + HPIPM, experimental): the same plan as IPOPT on the same NLP, and
-honest statuses."""
+"""The fast path (structured SQP with HPIPM QPs, started and backed up by IPOPT): the same
+plans as IPOPT on the same NLP, Newton steps where the problem is convex, and honest statuses."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from ghmpc.control import sqp_kernels
 from ghmpc.control.base import Forecast
 from ghmpc.control.nempc import EconomicMPC, MPCSettings
-from ghmpc.errors import ParameterError
 from ghmpc.model import GreenhouseModel
 from ghmpc.sim.openloop import initial_state
 from ghmpc.sim.scenario import DEFAULT_START, prepare_weather
@@ -29,50 +29,184 @@ def _forecast(D, k):
     return Forecast(D[k: k + N + 1], np.full(N + 1, 0.0612), np.full(N + 1, 200.0))
 
 
-def _mpc(model, solver, **kw):
-    return EconomicMPC(model, MPCSettings(horizon=N, dt=DT, transcription="multiple_shooting",
+def _mpc(model, solver, transcription="collocation", **kw):
+    return EconomicMPC(model, MPCSettings(horizon=N, dt=DT, transcription=transcription,
                                           solver=solver, **kw))
 
 
-def test_sqp_plans_what_ipopt_plans(setting):
-    """Three closed-loop steps from the cold start: both solvers converge, and the SQP's
-    inputs, objective and planned states match IPOPT's on the same NLP."""
+@pytest.mark.parametrize("transcription", ["collocation", "multiple_shooting"])
+def test_sqp_plans_what_ipopt_plans(setting, transcription):
+    """Closed-loop steps from the cold start: the first is IPOPT's (the converged start), the
+    later ones the SQP's own, converged to the tolerance, with IPOPT's inputs, objective and
+    planned states on the same problem."""
     model, D, x0 = setting
     # IPOPT at 1e-8: at 1e-6 its barrier iterate can sit 1e-4 (relative) above the optimum
-    sqp, ipopt = _mpc(model, "hpipm"), _mpc(model, "ipopt", tol=1e-8)
+    sqp, ipopt = _mpc(model, "hpipm", transcription), _mpc(model, "ipopt", transcription, tol=1e-8)
     sim = PlantSimulator(model, DT, rtol=1e-8, atol=1e-8)
     x = x0.copy()
     for mpc in (sqp, ipopt):
         mpc.reset(x0, np.zeros(4))
-    for k in range(3):
+    for k in range(4):
         a, b = sqp.decide(k, x, _forecast(D, k)), ipopt.decide(k, x, _forecast(D, k))
-        # (IPOPT's cold start may end at its acceptable level at 1e-8)
         assert a.converged and b.status.startswith("Solve"), (a.status, b.status)
+        if k == 0:
+            assert a.status.endswith("(IPOPT start)")
+        else:  # the structured SQP's own step: no IPOPT involved
+            assert a.status == "Solve_Succeeded"
+            assert a.info["kkt_primal"] <= 1e-6 and a.info["kkt_dual"] <= 1e-6
         np.testing.assert_allclose(a.u, b.u, atol=0.05)  # %
         # the same optimum of two forms of one problem (the SQP's state carries the previous
-        # input and its terms use the RK4 end point; IPOPT's uses the state variable): equal
-        # values within the solvers' tolerances
-        assert a.info["objective"] == pytest.approx(b.info["objective"], rel=1e-5)
+        # input; IPOPT's move penalty couples the stages' inputs): equal within tolerances
+        # (IPOPT's start at 1e-6 is an interior iterate up to 1e-4 above the optimum)
+        assert a.info["objective"] == pytest.approx(b.info["objective"],
+                                                    rel=1e-3 if k == 0 else 1e-5)
         np.testing.assert_allclose(sqp.planned_states(), ipopt.planned_states(), rtol=1e-5,
                                    atol=1e-4)
-        stats = sqp.solver.stats()
-        assert stats["primal_residual"] <= 1e-6 and stats["dual_residual"] <= 1e-6
         x = sim.step(x, b.u, D[k])
+    assert sqp.stats["ipopt_starts"] == 1 and sqp.stats.get("ipopt_fallbacks", 0) == 0
 
 
-def test_sqp_at_its_iteration_cap_is_not_converged(setting):
-    """An SQP stopped before the tolerance is met says so, and the controller falls back."""
+def test_sqp_at_its_iteration_cap_hands_the_step_to_ipopt(setting):
+    """An SQP stopped before the tolerance is met is not applied: IPOPT solves the step from
+    the same guess, and the status says both."""
+    from dataclasses import replace
+
     model, D, x0 = setting
-    mpc = _mpc(model, "hpipm", max_iter=1)
+    mpc = _mpc(model, "hpipm")
     mpc.reset(x0, np.zeros(4))
-    dec = mpc.decide(0, x0, _forecast(D, 0))
-    assert not dec.converged
-    assert "Maximum_Iterations_Exceeded" in dec.status
-    stats = mpc.solver.stats()
-    assert stats["dual_residual"] > 1e-6 or stats["primal_residual"] > 1e-6
+    mpc.decide(0, x0, _forecast(D, 0))
+    mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)
+    dec = mpc.decide(1, x0, _forecast(D, 1))
+    st = mpc.solver.stats()
+    assert st["return_status"] == "Maximum_Iterations_Exceeded"
+    assert st["dual_residual"] > 1e-6 or st["primal_residual"] > 1e-6
+    assert "IPOPT after SQP: Maximum_Iterations_Exceeded" in dec.status
+    assert dec.converged and not dec.fallback  # IPOPT converged
+    assert mpc.stats["ipopt_fallbacks"] == 1
 
 
-def test_sqp_needs_multiple_shooting(setting):
-    model, _, _ = setting
-    with pytest.raises(ParameterError, match="multiple_shooting"):
-        MPCSettings(solver="hpipm", transcription="collocation")
+def test_sqp_converges_back_to_its_solution_quadratically(setting):
+    """The SQP's residuals are the NLP's: its own solution passes the check with no step, and
+    from a perturbed copy it returns to it with steps that converge faster than linearly."""
+    model, D, x0 = setting
+    mpc = _mpc(model, "hpipm")
+    mpc.reset(x0, np.zeros(4))
+    captured = {}
+    real = mpc._solve
+
+    def grab(args, solver=None):
+        captured.update(args)
+        return real(args, solver)
+
+    mpc._solve = grab  # type: ignore[method-assign]
+    mpc.decide(0, x0, _forecast(D, 0))  # IPOPT
+    dec = mpc.decide(1, x0, _forecast(D, 1))  # the SQP
+    assert dec.status == "Solve_Succeeded"
+    warm = mpc._warm
+    args = {k: captured[k] for k in ("p", "lbx", "ubx", "lbg", "ubg")}
+    sol = mpc.solver(x0=warm["x"], lam_x0=warm["lam_x"], lam_g0=warm["lam_g"], **args)
+    st = mpc.solver.stats()
+    assert st["return_status"] == "Solve_Succeeded" and st["iter_count"] == 0
+    rng = np.random.default_rng(3)
+    lay = mpc._layout
+    w = warm["x"].copy()
+    for k in range(1, N + 1):  # states off by up to 1e-3 (scaled)
+        w[lay.z(k)] += 1e-3 * rng.uniform(-1, 1, lay.nz) * (np.arange(lay.nz) < 11)
+    residuals = []
+    real_res = mpc.solver._residuals
+
+    def record(*a, **kw):
+        r = real_res(*a, **kw)
+        residuals.append(max(r))
+        return r
+
+    mpc.solver._residuals = record  # type: ignore[method-assign]
+    sol = mpc.solver(x0=w, lam_x0=warm["lam_x"], lam_g0=warm["lam_g"], **args)
+    assert mpc.solver.stats()["return_status"] == "Solve_Succeeded", residuals
+    assert len(residuals) <= 5
+    assert residuals[2] < 1e-2 * residuals[1]  # faster than linear
+    np.testing.assert_allclose(sol["x"], warm["x"], atol=1e-5)
+
+
+def _random_ocp(rng, n, nz, nq, negative=False):
+    ns = nz + nq
+    H = []
+    for _ in range(n):
+        L = rng.normal(size=(ns, ns))
+        Hk = L @ L.T / ns
+        # indefinite in the state: curvature a stage-wise clip would have to change
+        Hk[:nz, :nz] -= 0.5 * np.eye(nz)
+        H.append(Hk)
+    H = np.array(H)
+    if negative:
+        H[1, nz:, nz:] -= 5.0 * np.eye(nq)  # a reduced Hessian that is not convex
+    Ht = np.eye(nz) * 0.3
+    AB = rng.normal(size=(n, nz, ns)) * 0.5
+    b = rng.normal(size=(n, nz)) * 0.1
+    g = rng.normal(size=(n, ns))
+    gt = rng.normal(size=nz)
+    return H, Ht, AB, b, g, gt
+
+
+def _solve_dense(H, Ht, AB, b, g, gt, nz):
+    """The equality-constrained OCP (dz_0 = 0) as one dense KKT system: its step."""
+    n, ns = H.shape[0], H.shape[1]
+    nv = n * ns + nz
+    K = np.zeros((nv, nv))
+    f = np.zeros(nv)
+    for k in range(n):
+        K[k * ns:(k + 1) * ns, k * ns:(k + 1) * ns] = H[k]
+        f[k * ns:(k + 1) * ns] = g[k]
+    K[n * ns:, n * ns:] = Ht
+    f[n * ns:] = gt
+    rows = []
+    rhs = []
+    for k in range(n):
+        r = np.zeros((nz, nv))
+        r[:, k * ns:(k + 1) * ns] = AB[k]
+        r[:, (k + 1) * ns:(k + 1) * ns + nz] -= np.eye(nz)
+        rows.append(r)
+        rhs.append(-b[k])
+    e0 = np.zeros((nz, nv))
+    e0[:, :nz] = np.eye(nz)
+    A = np.vstack([e0, *rows])
+    c = np.concatenate([np.zeros(nz), *rhs])
+    kkt = np.block([[K, A.T], [A, np.zeros((A.shape[0], A.shape[0]))]])
+    sol = np.linalg.solve(kkt, np.concatenate([-f, c]))
+    return sol[:nv], sol[nv + nz:].reshape(n, nz)  # the step and the dynamics multipliers
+
+
+def test_curvature_shift_keeps_the_newton_step_and_makes_every_block_convex():
+    """Where the horizon's reduced Hessian is positive definite, the shifted QP has the same
+    step and (after the correction) the same dynamics multipliers as the original, although
+    its stage blocks were indefinite; every shifted block is positive semidefinite."""
+    rng = np.random.default_rng(7)
+    n, nz, nq = 5, 3, 2
+    H, Ht, AB, b, g, gt = _random_ocp(rng, n, nz, nq)
+    assert min(np.linalg.eigvalsh(Hk).min() for Hk in H) < 0  # a stage-wise clip would change it
+    step, pi = _solve_dense(H, Ht, AB, b, g, gt, nz)
+    active = np.zeros((n, nq), bool)
+    Hs, gs, P_next = sqp_kernels.shift_curvature(H, Ht, g, AB, b, nz, 1e-9, active)
+    for Hk in Hs:
+        assert np.linalg.eigvalsh(0.5 * (Hk + Hk.T)).min() > -1e-9
+    step_s, pi_s = _solve_dense(Hs, 1e-9 * np.eye(nz), AB, b, gs, gt, nz)
+    np.testing.assert_allclose(step_s, step, atol=1e-7)
+    ns = nz + nq
+    dz_next = np.array([step[(k + 1) * ns:(k + 1) * ns + nz] for k in range(n)])
+    np.testing.assert_allclose(pi_s + np.einsum("kij,kj->ki", P_next, dz_next), pi, atol=1e-6)
+
+
+def test_curvature_shift_convexifies_a_nonconvex_stage():
+    """A stage whose reduced Hessian is not positive definite gets positive semidefinite
+    blocks (the QP solver can take it), and a control held at a bound keeps no coupling."""
+    rng = np.random.default_rng(8)
+    n, nz, nq = 4, 3, 2
+    H, Ht, AB, b, g, gt = _random_ocp(rng, n, nz, nq, negative=True)
+    active = np.zeros((n, nq), bool)
+    active[2, 0] = True
+    Hs, _, _ = sqp_kernels.shift_curvature(H, Ht, g, AB, b, nz, 1e-6, active)
+    for Hk in Hs:
+        assert np.linalg.eigvalsh(0.5 * (Hk + Hk.T)).min() > -1e-9
+    held = nz + 0
+    assert np.all(Hs[2, held, :held] == 0) and np.all(Hs[2, held, held + 1:] == 0)
+    assert Hs[2, held, held] > 0

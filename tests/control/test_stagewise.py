@@ -54,7 +54,7 @@ def _reference_derivatives(solver: ca.Function, x, p, lam_f, lam_g):
 @pytest.mark.parametrize("objective", ["increment", "faithful"])
 def test_stagewise_derivatives_equal_ad_of_the_whole_nlp(model, transcription, objective):
     # interpreted stage functions: the assembly is what is checked here (compiling is below)
-    mpc = EconomicMPC(model, MPCSettings(horizon=4, dt=DT, transcription=transcription,
+    mpc = EconomicMPC(model, MPCSettings(solver="ipopt", horizon=4, dt=DT, transcription=transcription,
                                          objective=objective, derivatives="stagewise"))
     assert mpc.derivatives.startswith("stage-wise")
     s = mpc.solver
@@ -79,7 +79,7 @@ def test_compiled_and_interpreted_controllers_decide_alike(model, weather):
     x0 = initial_state(model, weather, np.zeros(4), DT)
     us = []
     for jit in (False, True):
-        mpc = EconomicMPC(model, MPCSettings(horizon=6, dt=DT, jit=jit))
+        mpc = EconomicMPC(model, MPCSettings(solver="ipopt", horizon=6, dt=DT, jit=jit))
         mpc.reset(x0, np.zeros(4))
         dec = mpc.decide(0, x0, Forecast(D[:7], np.full(7, 0.06), np.full(7, 200.0)))
         assert dec.converged, dec.status
@@ -114,7 +114,7 @@ def test_no_compiler_falls_back_to_interpreted(monkeypatch):
 def test_iteration_cap_applies_only_feasible_iterates(model, weather):
     D = weather.matrix()
     x0 = initial_state(model, weather, np.zeros(4), DT)
-    mpc = EconomicMPC(model, MPCSettings(horizon=6, dt=DT))
+    mpc = EconomicMPC(model, MPCSettings(solver="ipopt", horizon=6, dt=DT))
     mpc.reset(x0, np.zeros(4))
     fc = Forecast(D[:7], np.full(7, 0.06), np.full(7, 200.0))
     dec = mpc.decide(0, x0, fc)
@@ -122,13 +122,13 @@ def test_iteration_cap_applies_only_feasible_iterates(model, weather):
     # decide(): a solve reported at the cap on a feasible iterate is applied as it is, with no
     # cold retry; the same report on an infeasible iterate is retried and falls back
     for feasible in (True, False):
-        capped = EconomicMPC(model, MPCSettings(horizon=6, dt=DT))
+        capped = EconomicMPC(model, MPCSettings(solver="ipopt", horizon=6, dt=DT))
         capped.reset(x0, np.zeros(4))
         capped.set_state(mpc.get_state())
         real = capped._solve
 
-        def at_cap(args, real=real, feasible=feasible):
-            sol, _status, iters, _ok = real(args)
+        def at_cap(args, solver=None, real=real, feasible=feasible):
+            sol, _status, iters, _ok = real(args, solver)
             if sol is not None and not feasible:
                 sol = {**sol, "g": sol["g"] + 1.0}  # every constraint violated
             return sol, "Maximum_Iterations_Exceeded", iters, False
@@ -194,9 +194,9 @@ def test_fatrop_solves_the_same_problem_and_says_so(model, weather):
 
 def test_jit_without_a_compiler_keeps_the_faster_expanded_derivatives(model, monkeypatch):
     monkeypatch.setattr("ghmpc.control.codegen.find_compiler", lambda: None)
-    mpc = EconomicMPC(model, MPCSettings(horizon=3, dt=DT, jit=True))
+    mpc = EconomicMPC(model, MPCSettings(solver="ipopt", horizon=3, dt=DT, jit=True))
     assert mpc.derivatives.startswith("expanded SX") and "no C compiler" in mpc.derivatives
-    forced = EconomicMPC(model, MPCSettings(horizon=3, dt=DT, jit=True, derivatives="stagewise"))
+    forced = EconomicMPC(model, MPCSettings(solver="ipopt", horizon=3, dt=DT, jit=True, derivatives="stagewise"))
     assert forced.derivatives.startswith("stage-wise, interpreted")
 
 
@@ -211,20 +211,28 @@ def test_compiled_by_default_where_a_compiler_is_found(model, monkeypatch):
     monkeypatch.setattr("ghmpc.control.codegen.find_compiler", lambda: None)
     assert not MPCSettings().compiled
     monkeypatch.setenv("GHMPC_JIT", "0")
-    mpc = EconomicMPC(model, MPCSettings(horizon=3, dt=DT))
+    mpc = EconomicMPC(model, MPCSettings(solver="ipopt", horizon=3, dt=DT))
     assert mpc.derivatives.startswith("expanded SX") and "not compiled" in mpc.derivatives
+    fast = EconomicMPC(model, MPCSettings(horizon=3, dt=DT))
+    assert fast.derivatives.startswith("stage-wise SQP + HPIPM, interpreted")
+    assert "not compiled" in fast.derivatives
     monkeypatch.setenv("GHMPC_JIT", "maybe")
     with pytest.raises(ParameterError, match="GHMPC_JIT"):
         MPCSettings().compiled  # noqa: B018
 
 
 def test_default_controller_compiles_and_solves(model, weather, monkeypatch):
-    """The default (jit=None, a compiler on this machine): compiled stage derivatives."""
+    """The default (jit=None, a compiler on this machine): the fast path, compiled; its first
+    step is IPOPT's (the converged start), the next the structured SQP's own."""
     monkeypatch.delenv("GHMPC_JIT", raising=False)
     mpc = EconomicMPC(model, MPCSettings(horizon=5, dt=DT))
-    assert mpc.derivatives.startswith("stage-wise, compiled")
+    assert mpc.derivatives.startswith("stage-wise SQP + HPIPM, compiled")
     D = weather.matrix()
     x0 = initial_state(model, weather, np.zeros(4), DT)
     mpc.reset(x0, np.zeros(4))
     dec = mpc.decide(0, x0, Forecast(D[:6], np.full(6, 0.1), np.full(6, 200.0)))
-    assert dec.converged
+    assert dec.converged and dec.status.endswith("(IPOPT start)")
+    assert "IPOPT start and fallback: stage-wise, compiled" in mpc.derivatives
+    dec = mpc.decide(1, x0, Forecast(D[1:7], np.full(6, 0.1), np.full(6, 200.0)))
+    assert dec.converged and dec.status == "Solve_Succeeded", dec.status
+    assert mpc.stats.get("ipopt_fallbacks", 0) == 0

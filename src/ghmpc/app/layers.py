@@ -175,8 +175,8 @@ def make_settings(**values: Any) -> RunSettings:
         raise ParameterError("days", s.days, f"at least one sampling interval ({s.dt:g} s)")
     if s.price_override is not None:
         check_range("price_override", s.price_override, -1, 10, unit="EUR/kWh")
-    if s.solver not in ("ipopt", "fatrop"):
-        raise ParameterError("solver", s.solver, "'ipopt' or 'fatrop'")
+    if s.solver not in ("hpipm", "ipopt", "fatrop"):
+        raise ParameterError("solver", s.solver, "'hpipm', 'ipopt' or 'fatrop'")
     return s
 
 

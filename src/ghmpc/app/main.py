@@ -71,7 +71,7 @@ DEFAULTS: dict[str, Any] = {
     "lettuce_price_eur_kg": 5.4, "price_override_on": False, "price_override": 0.10,
     "co2_max": 1200.0, "t_air_min": 10.0, "t_air_max": 30.0, "rh_max": 90.0, "horizon": 30,
     "limit_cost": True, **{f"price_{k}": p for k, p in zip(LIMIT_KEYS, Limits().prices, strict=True)},
-    "dt": 120.0, "days": 1.0, "solver": "ipopt", "variant": "corrected", "seed_weight": 50.0,
+    "dt": 120.0, "days": 1.0, "solver": "hpipm", "variant": "corrected", "seed_weight": 50.0,
     "run_label": "",
 }
 
@@ -537,7 +537,9 @@ def layer_control() -> RunSettings | None:
                  format_func=lambda c: {"nempc": "nempc — economic MPC",
                                         "rule": "rule — grower's rules",
                                         "none": "none — everything off"}.get(c, c))
-    c1.selectbox("Solver", ("ipopt", "fatrop"), key="solver",
+    c1.selectbox("Solver", ("hpipm", "ipopt", "fatrop"), key="solver",
+                 format_func=lambda c: {"hpipm": "hpipm — fast structured SQP",
+                                        "ipopt": "ipopt — reference interior point"}.get(c, c),
                  disabled=ss.controller != "nempc")
     c1.selectbox("Model variant", ("corrected", "faithful"), key="variant")
     c2.number_input(f"Run length [days] (at most {host_config().max_days:g})", key="days",

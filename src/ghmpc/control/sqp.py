@@ -1,23 +1,41 @@
-"""A structure-exploiting SQP for the economic MPC's multiple-shooting OCP (docs/control.md,
+"""A structure-exploiting SQP for the economic MPC's stage-wise NLP (docs/control.md,
 "The fast path").
 
-The NLP is the one :class:`~ghmpc.control.nempc.EconomicMPC` builds for IPOPT: decision vector
-``[z_0, w_0, z_1, w_1, ..., z_N]``, per stage the constraints ``[z_{k+1} - F(z_k, w_k);
-h(z_k, w_k)]`` and the cost ``l(z_k, w_k)``, plus a terminal cost ``l_N(z_N)``. Every iteration
-evaluates one compiled stage function mapped over the horizon (dynamics, their Jacobian, the
-stage constraints and their Jacobian, the cost gradient and the Hessian of the stage's
-Lagrangian), clips each stage's Hessian block to be positive definite, and solves the QP in
-the optimal-control form of HPIPM (Frison & Diehl 2020), through CasADi's ``hpipm`` conic
-interface, whose Riccati recursion costs O(N) instead of a general sparse factorisation.
+The NLP is the one :class:`~ghmpc.control.nmpc.controller.EconomicMPC` builds for IPOPT:
+decision vector ``[z_0, w_0, z_1, w_1, ..., z_N]``; stage ``k`` depends on
+``y_k = [z_k, w_k, z_{k+1}]`` through its rows ``g_k`` (first the equalities of the dynamics,
+then the inequalities) and its cost ``l_k``; a terminal cost ``l_N(z_N)``. The stage's controls
+are ``w_k = [q_k, a_k]``: free controls ``q_k`` (inputs, slacks) and *dependent* variables
+``a_k`` (the collocation states; none for RK4 shooting), and the equality rows are exactly as
+many as ``a_k`` and ``z_{k+1}`` together, so that they define ``(a_k, z_{k+1})`` from
+``(z_k, q_k)``.
 
-Full steps are taken while the KKT residual falls; the solve stops when both the constraint
-violation and the stationarity residual are below the tolerance (``converged``), and reports
-``Maximum_Iterations_Exceeded`` or ``Search_Direction_Failed`` otherwise, so that the caller
-retries or falls back exactly as it does with IPOPT. The object mimics the call and ``stats()``
-of a CasADi ``nlpsol`` so that the controller treats both solvers alike.
+Every iteration evaluates one compiled stage function mapped over the horizon (rows, their
+Jacobian, cost gradient, Hessian of the stage's Lagrangian) and then, stage by stage:
 
-Reference: G. Frison, M. Diehl (2020), HPIPM: a high-performance quadratic programming
+1. **condenses** the linearised dynamics: ``E_r dr = -(e + E_s ds)`` gives
+   ``dr = M ds + m`` for ``r = (a_k, z_{k+1})`` and ``s = (z_k, q_k)`` (one small LU per
+   stage), so the QP sees only states and free controls, with the linear dynamics
+   ``dz_{k+1} = A_k dz_k + B_k dq_k + b_k`` (Leineweber et al. 2003 eliminate the
+   collocation variables the same way);
+2. projects the Lagrangian Hessian onto ``(z_k, q_k)`` (``T^T H T`` with ``T = [I; M]``) and
+   clips the eigenvalues of that reduced block to be positive definite;
+3. solves the QP in the optimal-control form of HPIPM (Frison & Diehl 2020) through CasADi's
+   ``hpipm`` conic interface, whose Riccati recursion costs O(N);
+4. expands the step and recovers the multipliers of the eliminated rows from the QP's
+   dynamics multipliers: ``mu_k = -E_r^{-T} [(H dy + grad l)_r + G_r^T nu_k + (0; pi_k)]``.
+
+Full steps are taken; the solve stops when both the constraint violation and the
+stationarity residual of the *NLP* are below the tolerance (``Solve_Succeeded``), and reports
+``Maximum_Iterations_Exceeded``, ``Stalled`` (the residuals no longer fall fast),
+``Search_Direction_Failed`` or ``Invalid_Number_Detected`` otherwise, so that the controller falls back to IPOPT. The object mimics the call and
+``stats()`` of a CasADi ``nlpsol``.
+
+References: G. Frison, M. Diehl (2020), HPIPM: a high-performance quadratic programming
 framework for model predictive control, IFAC-PapersOnLine 53(2), 6563-6569.
+D.B. Leineweber, I. Bauer, H.G. Bock, J.P. Schlöder (2003), An efficient multiple shooting
+based reduced SQP strategy for large-scale dynamic process optimization, Part I, Computers &
+Chemical Engineering 27(2), 157-166.
 """
 
 from __future__ import annotations
@@ -29,6 +47,8 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
+from ghmpc.control import sqp_kernels as kernels
 
 
 @dataclass(frozen=True)
@@ -45,8 +65,12 @@ class SQPOptions:
     min_eig
         Smallest eigenvalue left in each stage's Hessian block after clipping.
     convexify
-        ``clip`` (eigenvalues below ``min_eig`` raised to it), ``reflect`` (their magnitudes
-        taken first) or ``none`` (HPIPM then fails on this problem's QPs, measured).
+        ``riccati`` (default: curvature shifted between stages along the linearised dynamics,
+        and only the reduced Hessian of each stage's free controls projected, so that the QP
+        is unchanged wherever the horizon's reduced Hessian is positive definite; Verschueren
+        et al. 2017), ``clip`` (eigenvalues of each stage block below ``min_eig`` raised to
+        it), ``reflect`` (their magnitudes taken first) or ``none`` (HPIPM then fails on this
+        problem's QPs, measured).
     hpipm_mode
         HPIPM's preset (``speed_abs``, ``speed``, ``balance``, ``robust``).
     hpipm_iter_max
@@ -57,23 +81,40 @@ class SQPOptions:
     tol_du: float = 1e-6
     max_iter: int = 20
     min_eig: float = 1e-6
-    convexify: str = "clip"
+    convexify: str = "riccati"
     hpipm_mode: str = "speed"
     hpipm_iter_max: int = 50
+    #: HPIPM's initial barrier parameter: 0.1 took 9 interior-point iterations per QP where
+    #: the default took 11 (measured)
+    hpipm_mu0: float = 0.1
+    #: HPIPM's exit tolerances on its stationarity, equality, inequality and complementarity
+    #: residuals: its defaults (1e-6 in ``speed`` mode) left the SQP's stationarity residual
+    #: stuck at 1e-6 (measured)
+    hpipm_tol: float = 1e-8
+    #: a free control within ``active_tol`` of a bound whose multiplier exceeds ``active_lam``
+    #: (pushing it out) is held there (``riccati``); an interior point's iterates sit about
+    #: 1e-9 inside their bounds
+    active_tol: float = 1e-6
+    active_lam: float = 1e-8
+    #: from the third iteration on, a residual that falls by less than this factor ends the
+    #: solve as ``Stalled`` (the fast path then hands the step to IPOPT)
+    stall_ratio: float = 0.3
 
 
 class StructuredSQP:
-    """SQP with HPIPM QPs for a stage-wise OCP (see the module docstring).
+    """Condensing SQP with HPIPM QPs for a stage-wise OCP (see the module docstring).
 
     Parameters
     ----------
     stage
-        ``stage(z_k, w_k, z_next, d_k, price_k, ci_k) -> (g_k, l_k)`` with the gap
-        ``z_next - F(z_k, w_k)`` as the first ``nz`` rows of ``g_k`` (SX Function).
+        ``stage(z_k, w_k, z_next, d_k, price_k, ci_k) -> (g_k, l_k)`` (SX Function), whose
+        first ``n_alg + nz`` rows are the equalities of the dynamics.
     terminal
         ``terminal(z_N, d_N) -> l_N`` or None.
     n, nz, nw
         Horizon, state and control sizes per stage.
+    n_alg
+        Dependent variables at the end of ``w_k`` (collocation states; 0 for shooting).
     compile
         ``compile(functions, name) -> (functions, note)`` (e.g.
         :func:`ghmpc.control.codegen.compile_functions`), or None for interpreted evaluation.
@@ -81,21 +122,27 @@ class StructuredSQP:
 
     def __init__(self, stage: ca.Function, terminal: ca.Function | None, n: int, nz: int,
                  nw: int, options: SQPOptions | None = None,
-                 compile: Callable[..., Any] | None = None) -> None:
+                 compile: Callable[..., Any] | None = None, n_alg: int = 0) -> None:
         self.opt = options or SQPOptions()
-        self.n, self.nz, self.nw = n, nz, nw
-        ny = nz + nw
-        self.ny = ny
+        self.n, self.nz, self.nw, self.n_alg = n, nz, nw, n_alg
+        self.nq = nq = nw - n_alg  # free controls per stage
+        self.ns = ns = nz + nq  # QP variables per stage
+        self.ny = ny = nz + nw + nz  # y_k = [z_k, w_k, z_{k+1}] = [s_k, r_k]
         self.ng = ng = stage.size1_out(0)
-        self.nh = ng - nz
+        self.n_eq = n_eq = n_alg + nz
+        self.n_in = ng - n_eq
+        if self.n_in < 0:
+            raise ValueError(f"stage has {ng} rows, fewer than the {n_eq} equalities")
         n_d = stage.size1_in(3)
         y, d = ca.SX.sym("y", ny), ca.SX.sym("d", n_d)
         pr, ci = ca.SX.sym("price"), ca.SX.sym("ci")
         lam = ca.SX.sym("lam", ng)
-        zero_next = ca.SX.zeros(nz)
-        g, cost = stage(y[:nz], y[nz:], zero_next, d, pr, ci)
-        # the constraints of stage k with the gap's z_{k+1} left out: c = [-F(y); h(y)]
+        g, cost = stage(y[:nz], y[nz: nz + nw], y[nz + nw:], d, pr, ci)
         jac = ca.densify(ca.jacobian(g, y))
+        # the dependent variables must be defined by the equalities
+        dep = ca.Function("dep", [y, d, pr, ci], [jac[:n_eq, ns:]])
+        if n_eq and ca.sprank(dep.sparsity_out(0)) < n_eq:
+            raise ValueError("the dynamics rows do not define the dependent variables")
         grad = ca.densify(ca.gradient(cost, y))
         hess = ca.densify(ca.hessian(cost + ca.dot(lam, g), y)[0])
         # two functions: the residual check needs no Hessian, and a converged warm start
@@ -112,107 +159,102 @@ class StructuredSQP:
         self.note = "interpreted SX"
         if compile is not None:
             funcs, self.note = compile(funcs, "nempc_sqp")
-        self._stage_map = funcs[0].map(n)
-        self._hess_map = funcs[1].map(n)
-        self._terminal = funcs[2] if terminal is not None else None
+        self._stage_map = _Buffered(funcs[0].map(n))
+        self._hess_map = _Buffered(funcs[1].map(n))
+        self._terminal = _Buffered(funcs[2]) if terminal is not None else None
         self._n_d = n_d
+        blk = nz + nw
+        self._blk = blk
+        self.nv = n * blk + nz
+        # y_k's positions in the NLP's decision vector, and the QP's variables' (s_k, z_N)
+        self._y_idx = np.stack([np.arange(k * blk, k * blk + ny) for k in range(n)])
+        self._s_idx = np.concatenate([np.arange(k * blk, k * blk + ns) for k in range(n)]
+                                     + [np.arange(n * blk, n * blk + nz)])
         self._build_qp()
         self._stats: dict[str, object] = {}
 
     # ------------------------------------------------------------------ QP structure
     def _build_qp(self) -> None:
-        n, nz, ny, ng, nh = self.n, self.nz, self.ny, self.ng, self.nh
-        blk = ny  # stage k's variables start at k * ny
-        nv = n * ny + nz
-        self.nv = nv
-        # Hessian: dense stage blocks and the terminal block (full symmetric pattern)
+        n, nz, ns, n_in = self.n, self.nz, self.ns, self.n_in
+        nv = n * ns + nz
+        self.nv_qp = nv
+        # Hessian: dense stage blocks (ns x ns) and the terminal block (full symmetric pattern)
         rows, cols = [], []
         for k in range(n):
-            r, c = np.meshgrid(np.arange(ny), np.arange(ny), indexing="ij")
-            rows.append(k * blk + r.ravel(order="F"))
-            cols.append(k * blk + c.ravel(order="F"))
+            r, c = np.meshgrid(np.arange(ns), np.arange(ns), indexing="ij")
+            rows.append(k * ns + r.ravel(order="F"))
+            cols.append(k * ns + c.ravel(order="F"))
         r, c = np.meshgrid(np.arange(nz), np.arange(nz), indexing="ij")
-        rows.append(n * blk + r.ravel(order="F"))
-        cols.append(n * blk + c.ravel(order="F"))
-        hr, hc = np.concatenate(rows), np.concatenate(cols)
-        self._h_sp, self._h_perm = _pattern(nv, nv, hr, hc)
-        # constraints, HPIPM's order [gap_0, lincon_0, gap_1, ...] with the gap written as
-        # A_k x_k + B_k u_k - x_{k+1}: rows = -(our gap rows) (their multipliers flip sign)
+        rows.append(n * ns + r.ravel(order="F"))
+        cols.append(n * ns + c.ravel(order="F"))
+        self._h_sp, self._h_perm = _pattern(nv, nv, np.concatenate(rows), np.concatenate(cols))
+        # rows in HPIPM's order [dyn_0, ineq_0, dyn_1, ...]: dyn_k = [A_k B_k] s_k - z_{k+1}
+        nr = nz + n_in
         rows, cols = [], []
         for k in range(n):
-            r, c = np.meshgrid(np.arange(ng), np.arange(ny), indexing="ij")
-            rows.append(k * ng + r.ravel(order="F"))
-            cols.append(k * blk + c.ravel(order="F"))
-        for k in range(n):  # the -I on x_{k+1}
-            rows.append(k * ng + np.arange(nz))
-            cols.append((k + 1) * blk + np.arange(nz))
-        ar, ac = np.concatenate(rows), np.concatenate(cols)
-        self._a_sp, self._a_perm = _pattern(n * ng, nv, ar, ac)
+            r, c = np.meshgrid(np.arange(nr), np.arange(ns), indexing="ij")
+            rows.append(k * nr + r.ravel(order="F"))
+            cols.append(k * ns + c.ravel(order="F"))
+        for k in range(n):  # the -I on z_{k+1}
+            rows.append(k * nr + np.arange(nz))
+            cols.append((k + 1) * ns + np.arange(nz))
+        self._a_sp, self._a_perm = _pattern(n * nr, nv, np.concatenate(rows),
+                                            np.concatenate(cols))
         self._a_const = -np.ones(n * nz)
-        # the sign of each row in HPIPM's form against ours: gap rows -1, stage constraints +1
-        sign = np.ones(ng)
-        sign[:nz] = -1.0
-        self._row_sign = np.tile(sign, n)
         opts: dict[str, Any] = {
-            "N": n, "nx": [nz] * (n + 1), "nu": [ny - nz] * n + [0], "ng": [nh] * n + [0],
+            "N": n, "nx": [nz] * (n + 1), "nu": [ns - nz] * n + [0], "ng": [n_in] * n + [0],
             "print_problem": False, "error_on_fail": False,
             # bounds beyond this (scaled units) are absent: HPIPM's default 1e8 kept its
             # complementarity residual above tolerance for hundreds of iterations (measured)
             "inf": 1e4,
             "hpipm": {"mode": self.opt.hpipm_mode, "iter_max": self.opt.hpipm_iter_max,
-                      "warm_start": 0},
+                      "warm_start": 0, "mu0": self.opt.hpipm_mu0,
+                      "res_g_max": self.opt.hpipm_tol,
+                      "res_b_max": self.opt.hpipm_tol, "res_d_max": self.opt.hpipm_tol,
+                      "res_m_max": self.opt.hpipm_tol},
         }
         self.qp = ca.conic("ghmpc_qp", "hpipm", {"h": self._h_sp, "a": self._a_sp}, opts)
+        self._qp = _Buffered(self.qp)
 
     # ------------------------------------------------------------------ evaluation
     def _evaluate(self, w: np.ndarray, p: np.ndarray) -> dict[str, Any]:
-        n, nz, ny = self.n, self.nz, self.ny
-        Y = w[: n * ny].reshape(n, ny).T
-        zN = w[n * ny:]
+        n, ny, ng = self.n, self.ny, self.ng
+        Y = w[self._y_idx].T  # (ny, n)
         D, price, ci = self._params(p)
-        g, jac, cost, grad = self._stage_map(Y, D[:, :n], price, ci)
-        g = np.array(g)  # (ng, n), gap rows with z_next = 0: -F
-        g[:nz] += np.c_[Y[:nz, 1:], zN]  # z_{k+1} - F(y_k)
-        out: dict[str, Any] = {"g": g.T.ravel(), "jac": np.array(jac), "cost": np.array(cost).ravel(),
-               "grad": np.array(grad), "Y": Y, "D": D, "price": price, "ci": ci}
+        g, jac, cost, grad = (a.copy() for a in self._stage_map(Y, D[:, :n], price, ci))
+        out: dict[str, Any] = {
+            "g": g,  # (ng, n) column-major: stage-wise, the NLP's row order
+            "jac": jac.reshape(n, ny, ng).transpose(0, 2, 1),  # (n, ng, ny)
+            "cost": cost, "grad": grad.reshape(n, ny),  # (n, ny)
+            "Y": Y, "D": D, "price": price, "ci": ci}
         if self._terminal is not None:
-            t, tg, th = self._terminal(zN, D[:, n])
-            out.update(t=float(t), tgrad=np.array(tg).ravel(), thess=np.array(th))
+            t, tg, th = (a.copy() for a in self._terminal(w[self.n * self._blk:], D[:, n]))
+            out.update(t=float(t[0]), tgrad=tg, thess=th.reshape(self.nz, self.nz))
         return out
 
-    def _hessian(self, ev: dict[str, np.ndarray], lam_g: np.ndarray) -> np.ndarray:
-        """The stage Hessians of the Lagrangian, (ny, n * ny)."""
-        L = lam_g.reshape(self.n, self.ng).T
-        return np.array(self._hess_map(ev["Y"], ev["D"][:, :self.n], ev["price"], ev["ci"], L))
+    def _hessian(self, ev: dict[str, Any], lam_g: np.ndarray) -> np.ndarray:
+        """The stage Hessians of the Lagrangian, (n, ny, ny)."""
+        n, ny = self.n, self.ny
+        L = lam_g.reshape(n, self.ng).T
+        H = self._hess_map(ev["Y"], ev["D"][:, :n], ev["price"], ev["ci"], L)[0]
+        return H.reshape(n, ny, ny).copy()  # each block symmetric: the order does not matter
 
     def _params(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         n, nz, n_d = self.n, self.nz, self._n_d
         D = p[nz: nz + n_d * (n + 1)].reshape(n + 1, n_d).T
         price = p[nz + n_d * (n + 1): nz + n_d * (n + 1) + n][None, :]
-        ci = p[nz + n_d * (n + 1) + n:][None, :]
+        ci = p[nz + n_d * (n + 1) + n: nz + n_d * (n + 1) + 2 * n][None, :]
         return D, price, ci
 
     def _objective(self, ev: dict[str, Any]) -> float:
         return float(ev["cost"].sum()) + (float(ev["t"]) if self._terminal is not None else 0.0)
 
-    def _gradient(self, ev: dict[str, Any]) -> np.ndarray:
-        grad = np.zeros(self.nv)
-        grad[: self.n * self.ny] = ev["grad"].T.ravel()
-        if self._terminal is not None:
-            grad[self.n * self.ny:] = ev["tgrad"]
-        return grad
-
-    def _jtlam(self, ev: dict[str, np.ndarray], lam_g: np.ndarray) -> np.ndarray:
-        """J(w)^T lam_g for the full NLP constraints (our sign convention)."""
-        n, nz, ny, ng = self.n, self.nz, self.ny, self.ng
-        L = lam_g.reshape(n, ng)
-        J = ev["jac"].reshape(ng, n, ny)  # stage k: J[:, k, :]
+    def _scatter(self, per_stage: np.ndarray, terminal: np.ndarray | None) -> np.ndarray:
+        """Sum of stage vectors over ``y_k`` (overlapping at ``z_{k+1}``) in NLP order."""
         out = np.zeros(self.nv)
-        out[: n * ny] = np.einsum("gky,kg->ky", J, L).ravel()
-        # the gap's +I on z_{k+1}
-        for k in range(n):
-            s = (k + 1) * ny
-            out[s: s + nz] += L[k, :nz]
+        np.add.at(out, self._y_idx.ravel(), per_stage.ravel())
+        if terminal is not None:
+            out[self.n * self._blk:] += terminal
         return out
 
     def _residuals(self, w: np.ndarray, ev: dict[str, Any], lam_g: np.ndarray, lam_x: np.ndarray,
@@ -223,9 +265,10 @@ class StructuredSQP:
                  float(np.max(np.maximum(g - ubg, 0.0), initial=0.0)),
                  float(np.max(np.maximum(lbx - w, 0.0), initial=0.0)),
                  float(np.max(np.maximum(w - ubx, 0.0), initial=0.0)))
-        fixed = lbx == ubx
-        stat = self._gradient(ev) + self._jtlam(ev, lam_g) + lam_x
-        stat[fixed] = 0.0  # the initial state is a parameter
+        L = lam_g.reshape(self.n, self.ng)
+        per_stage = ev["grad"] + np.einsum("kgy,kg->ky", ev["jac"], L)
+        stat = self._scatter(per_stage, ev.get("tgrad")) + lam_x
+        stat[lbx == ubx] = 0.0  # the initial state is a parameter
         return pr, float(np.max(np.abs(stat), initial=0.0))
 
     # ------------------------------------------------------------------ solve
@@ -251,11 +294,19 @@ class StructuredSQP:
             if not (np.all(np.isfinite(ev["g"])) and np.all(np.isfinite(ev["grad"]))):
                 status = "Invalid_Number_Detected"
                 break
+            pr_prev, du_prev = pr, du
             pr, du = self._residuals(w, ev, lam_g, lam_x, lbx, ubx, lbg, ubg)
             if pr <= opt.tol_pr and du <= opt.tol_du:
                 status = "Solve_Succeeded"
                 break
             if it == opt.max_iter:
+                break
+            if it >= 2 and max(pr / max(pr_prev, opt.tol_pr), du / max(du_prev, opt.tol_du)) \
+                    > opt.stall_ratio:
+                # no longer converging fast: a Newton step on a modified Hessian (measured:
+                # a negative reduced curvature in a free control); the caller hands the step
+                # to a globalised solver instead of iterating on
+                status = "Stalled"
                 break
             te = time.perf_counter()
             ev["hess"] = self._hessian(ev, lam_g)
@@ -264,7 +315,7 @@ class StructuredSQP:
                 status = "Invalid_Number_Detected"
                 break
             tq = time.perf_counter()
-            step = self._qp_step(w, ev, lbx, ubx, lbg, ubg)
+            step = self._qp_step(w, ev, lbx, ubx, lbg, ubg, lam_x)
             t_qp += time.perf_counter() - tq
             if step is None:
                 status = "Search_Direction_Failed"
@@ -284,46 +335,132 @@ class StructuredSQP:
         return {"x": w, "f": f, "g": g, "lam_g": lam_g, "lam_x": lam_x}
 
     def _qp_step(self, w: np.ndarray, ev: dict[str, Any], lbx: np.ndarray, ubx: np.ndarray,
-                 lbg: np.ndarray, ubg: np.ndarray,
+                 lbg: np.ndarray, ubg: np.ndarray, lam_x: np.ndarray,
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int] | None:
-        n, nz, ny, ng = self.n, self.nz, self.ny, self.ng
-        # stage Hessians, clipped positive definite (eigen-clip per block)
-        Hs = ev["hess"].reshape(ny, n, ny).transpose(1, 0, 2).copy()  # (n, ny, ny)
-        Hs = _convexify(0.5 * (Hs + Hs.transpose(0, 2, 1)), self.opt.min_eig, self.opt.convexify)
-        blocks = [Hs.transpose(0, 2, 1).reshape(n, -1).ravel()]  # column-major per block
-        if self._terminal is not None:
-            Ht = _convexify(0.5 * (ev["thess"] + ev["thess"].T)[None], self.opt.min_eig,
-                            self.opt.convexify)[0]
-        else:
-            Ht = self.opt.min_eig * np.eye(nz)
-        blocks.append(Ht.ravel(order="F"))
-        h_nz = np.concatenate(blocks)[self._h_perm]
-        # constraint rows in HPIPM's sign: gap rows = -(J_gap), stage rows = J_h
-        J = ev["jac"].reshape(ng, n, ny).transpose(1, 0, 2)  # (n, ng, ny)
-        J = J * self._row_sign.reshape(n, ng)[:, :, None]
-        a_vals = np.concatenate([J.transpose(0, 2, 1).reshape(n, -1).ravel(), self._a_const])
-        a_nz = a_vals[self._a_perm]
-        g = ev["g"]
-        sign = self._row_sign
-        lo = np.where(sign > 0, lbg - g, -(ubg - g))
-        hi = np.where(sign > 0, ubg - g, -(lbg - g))
+        n, nz, ns, ny, ng, n_eq = self.n, self.nz, self.ns, self.ny, self.ng, self.n_eq
+        J, gv, H = ev["jac"], ev["g"].reshape(n, ng), ev["hess"]
+        H = 0.5 * (H + H.transpose(0, 2, 1))
+        E, G = J[:, :n_eq, :], J[:, n_eq:, :]
+        # 1. condense: dr = M ds + m from E_s ds + E_r dr + e = 0
         try:
-            sol = self.qp(h=ca.DM(self._h_sp, h_nz), g=self._gradient(ev),
-                          a=ca.DM(self._a_sp, a_nz), lba=lo, uba=hi, lbx=lbx - w, ubx=ubx - w)
+            M, m, Er_inv = kernels.condense(np.ascontiguousarray(E),
+                                            np.ascontiguousarray(gv[:, :n_eq]), ns)
+        except Exception:  # a singular E_r (numba raises LinAlgError or ValueError)
+            return None
+        T = np.concatenate([np.broadcast_to(np.eye(ns), (n, ns, ns)), M], axis=1)  # (n, ny, ns)
+        t0 = np.concatenate([np.zeros((n, ns)), m], axis=1)  # (n, ny)
+        # 2. the reduced Hessian and gradient, the inequality rows in (z_k, q_k)
+        HT = H @ T
+        Hr = T.transpose(0, 2, 1) @ HT
+        Hr = 0.5 * (Hr + Hr.transpose(0, 2, 1))
+        gfull = ev["grad"] + np.einsum("kij,kj->ki", H, t0)
+        gr = np.einsum("kyi,ky->ki", T, gfull)
+        Gr = G @ T
+        g_in = gv[:, n_eq:] + np.einsum("kiy,ky->ki", G, t0)
+        AB = M[:, -nz:, :]  # dz_{k+1} = [A B] ds_k + b_k
+        b = m[:, -nz:]
+        if self._terminal is not None:
+            Ht, g_t = 0.5 * (ev["thess"] + ev["thess"].T), ev["tgrad"].copy()
+        else:
+            Ht, g_t = np.zeros((nz, nz)), np.zeros(nz)
+        shift = None
+        if self.opt.convexify == "riccati":
+            # free controls held at a bound by their multiplier: the recursion treats them as
+            # fixed (their curvature does not matter while they stay there)
+            qi = self._y_idx[:, nz: ns]
+            wq, lo_q, hi_q, lq = w[qi], lbx[qi], ubx[qi], lam_x[qi]
+            tol, tol_lam = self.opt.active_tol, self.opt.active_lam
+            active = ((wq - lo_q <= tol) & (lq < -tol_lam)) | ((hi_q - wq <= tol) & (lq > tol_lam))
+            Hr, gr, shift = kernels.shift_curvature(
+                np.ascontiguousarray(Hr), np.ascontiguousarray(Ht), np.ascontiguousarray(gr),
+                np.ascontiguousarray(AB), np.ascontiguousarray(b), nz, self.opt.min_eig,
+                active)
+            Ht = self.opt.min_eig * np.eye(nz)  # the terminal curvature is shifted into N-1
+        else:
+            Hr = _convexify(Hr, self.opt.min_eig, self.opt.convexify)
+            Ht = _convexify(Ht[None], self.opt.min_eig, self.opt.convexify)[0] \
+                if self._terminal is not None else self.opt.min_eig * np.eye(nz)
+        h_nz = np.concatenate([Hr.transpose(0, 2, 1).ravel(), Ht.ravel(order="F")])[self._h_perm]
+        # rows [dyn_k; ineq_k], column-major per stage block
+        rows = np.concatenate([AB, Gr], axis=1)  # (n, nz + n_in, ns)
+        a_nz = np.concatenate([rows.transpose(0, 2, 1).ravel(), self._a_const])[self._a_perm]
+        lbg_k, ubg_k = lbg.reshape(n, ng)[:, n_eq:], ubg.reshape(n, ng)[:, n_eq:]
+        lo = np.concatenate([-b, lbg_k - g_in], axis=1).ravel()
+        hi = np.concatenate([-b, ubg_k - g_in], axis=1).ravel()
+        si = self._s_idx
+        nv, na = self.nv_qp, lo.size
+        try:
+            x_qp, _, lam_a, lam_xq = self._qp(
+                h_nz, np.concatenate([gr.ravel(), g_t]), a_nz, lo, hi, lbx[si] - w[si],
+                ubx[si] - w[si], np.zeros(nv), np.zeros(nv), np.zeros(na), np.zeros(0),
+                np.zeros(0))
         except RuntimeError:
             return None
-        st = self.qp.stats()
+        st = self._qp.stats()
         if not st.get("success", False):
             return None
-        dw = np.array(sol["x"]).ravel()
-        if not np.all(np.isfinite(dw)):
+        ds = x_qp.copy()
+        if not np.all(np.isfinite(ds)):
             return None
-        lam_a = np.array(sol["lam_a"]).ravel() * sign
-        lam_x = np.array(sol["lam_x"]).ravel()
-        return dw, lam_a, lam_x, int(st.get("iter_count", 0))
+        lam_a = lam_a.reshape(n, nz + self.n_in)
+        pi, nu = lam_a[:, :nz].copy(), lam_a[:, nz:]
+        if shift is not None:  # the dynamics multipliers of the QP before the shift
+            dz_next = np.concatenate([ds[: n * ns].reshape(n, ns)[1:, :nz].ravel(),
+                                      ds[n * ns:]]).reshape(n, nz)
+            pi += np.einsum("kij,kj->ki", shift, dz_next)
+        # 4. expand: the step of every NLP variable, and the eliminated rows' multipliers
+        S = ds[: n * ns].reshape(n, ns)
+        dr = np.einsum("kri,ki->kr", M, S) + m
+        dw = np.zeros(self.nv)
+        dw[si] = ds
+        for_r = self._y_idx[:, ns: ny - nz]  # the dependent controls a_k
+        dw[for_r.ravel()] = dr[:, : self.n_alg].ravel()
+        dy = np.concatenate([S, dr], axis=1)
+        force = (np.einsum("kij,kj->ki", H, dy) + ev["grad"])[:, ns:] \
+            + np.einsum("kir,ki->kr", G[:, :, ns:], nu)
+        force[:, -nz:] += pi
+        mu = kernels.eliminated_multipliers(Er_inv, np.ascontiguousarray(force))
+        lam_g = np.concatenate([mu, nu], axis=1).ravel()
+        lam_x = np.zeros(self.nv)
+        lam_x[si] = lam_xq
+        return dw, lam_g, lam_x, int(st.get("iter_count", 0))
 
     def stats(self) -> dict[str, object]:
         return dict(self._stats)
+
+
+class _Buffered:
+    """A CasADi Function evaluated in place on numpy arrays (``Function.buffer``): converting
+    its dense outputs to numpy cost more than evaluating them (3 ms against 0.4 ms per
+    horizon, measured). Outputs are reused: each call overwrites the previous results. The
+    buffer is made anew per call (36 us): HPIPM's interface returned the first QP's solution
+    again when one buffer was re-evaluated with new inputs."""
+
+    def __init__(self, f: ca.Function) -> None:
+        self.f = f
+        self._n_in = [f.nnz_in(i) for i in range(f.n_in())]
+        self.out = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        self._buf: Any = None
+
+    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
+        buf, evaluate = self.f.buffer()
+        keep = []
+        for i, a in enumerate(args):
+            arr = np.ascontiguousarray(np.asarray(a, float).ravel(order="F"))
+            if arr.size != self._n_in[i]:
+                raise ValueError(f"{self.f.name()}: input {i} has {arr.size} values, "
+                                 f"expected {self._n_in[i]}")
+            keep.append(arr)
+            # (casadi's stubs list a size argument; its binding takes the buffer alone)
+            buf.set_arg(i, memoryview(arr))  # type: ignore[call-arg, arg-type]
+        for i, o in enumerate(self.out):
+            buf.set_res(i, memoryview(o))  # type: ignore[call-arg, arg-type]
+        evaluate()
+        self._buf = buf
+        return self.out
+
+    def stats(self) -> dict[str, Any]:
+        return dict(self._buf.stats())
 
 
 def _convexify(H: np.ndarray, min_eig: float, how: str) -> np.ndarray:

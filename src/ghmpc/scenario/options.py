@@ -26,8 +26,8 @@ HELP: dict[str, str] = {
     "corrections": "correction switches on top of --variant, comma-separated",
     "actuator_scale": "multipliers of the auto-sized maxima fan,heater,humidifier,co2 (0 disables)",
     "co2_cost": "social cost of CO2 in the objective",
-    "solver": "ipopt | fatrop | hpipm (experimental: SQP with HPIPM QPs on RK4 shooting, "
-              "docs/control.md)",
+    "solver": "hpipm (default: structured SQP with HPIPM QPs, IPOPT as start and fallback) | "
+              "ipopt (the reference) | fatrop | sqp (docs/control.md)",
     "transcription": "collocation | multiple_shooting",
     "jit": "compile the MPC's stage derivatives with the C compiler (about 2x faster solves; "
            "cached in ~/.cache/ghmpc). Default: compiled whenever a C compiler is found "

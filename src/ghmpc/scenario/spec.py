@@ -192,7 +192,7 @@ class ControlSpec:
 
     controller: str = "nempc"  # none | rule | nempc
     horizon: int = 30  # [steps]
-    solver: str = "ipopt"
+    solver: str = "hpipm"
     transcription: str = "collocation"
     #: compile the MPC's stage derivatives with the C compiler; None: whenever a C compiler
     #: is found (MPCSettings.jit, docs/control.md)

@@ -32,6 +32,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -96,16 +97,17 @@ class EconomicMPC:
     def _build(self) -> None:
         st, eco, m = self.settings, self.economics, self.model
         n = st.horizon
-        structured = st.solver in ("fatrop", "hpipm")  # solvers that need OCP-form stages
+        # fatrop's structure detection wants explicit gap rows and stage-local terms
+        structured = st.solver == "fatrop"
         tr = make_transcription(st.transcription, self._scaled_rhs, st.dt, st.substeps,
                                 end_is_state=not structured)
         self._transcription = tr
         n_coll = tr.n_coll
         n_s = len(LIMIT_KEYS) if eco.limit_cost_in_objective else 0
         # the previous input is a state only where a stage needs it: a rate limit, or a
-        # structured solver (the move penalty then stays stage-local); otherwise the move
-        # penalty couples consecutive stages' inputs in one quadratic (HorizonNLP)
-        self._prev_in_state = st.rate_limit is not None or structured
+        # structure-exploiting solver (the move penalty then stays stage-local); otherwise the
+        # move penalty couples consecutive stages' inputs in one quadratic (HorizonNLP)
+        self._prev_in_state = st.rate_limit is not None or st.solver in ("fatrop", "hpipm")
         nz = N_X + (N_U if self._prev_in_state else 0)  # state (+ previous input, scaled /100)
         nw = N_U + n_s + n_coll
         lay = Layout(n, nz, nw, n_coll, n_s)
@@ -194,13 +196,16 @@ class EconomicMPC:
             terminal = None
             self.terminal_value = None
         else:
+            xt = ca.SX.sym("xt", N_X)
             zt = ca.SX.sym("zt", nz)
             dt_ = ca.SX.sym("dt", N_D)
-            #: value of the growth left at the horizon end [EUR] (ledger, physical rate)
+            #: value of the growth left at the horizon end [EUR] (ledger, physical rate), of the
+            #: scaled state
             self.terminal_value = ca.Function(
-                "terminal_value", [zt, dt_],
-                [ledger.terminal_value(SCALING.to_physical(zt[:N_X]), dt_, st.tail_s)])
-            terminal = ca.Function("terminal", [zt, dt_], [-self.terminal_value(zt, dt_)])
+                "terminal_value", [xt, dt_],
+                [ledger.terminal_value(SCALING.to_physical(xt), dt_, st.tail_s)])
+            terminal = ca.Function("terminal", [zt, dt_],
+                                   [-self.terminal_value(zt[:N_X], dt_)])
         lbg, ubg, eq = lbg * n, ubg * n, eq * n
         self._ng_stage = ng_stage
         self._eq = eq
@@ -212,23 +217,21 @@ class EconomicMPC:
         # multipliers; fatrop detects the stage structure on it)
         nlp = hz.plain(stage, terminal)
         opts["expand"] = True
-        self.derivatives = "expanded SX, interpreted"
-        jit = st.compiled
-        stagewise = st.derivatives == "stagewise" or (st.derivatives is None and jit)
-        if stagewise and st.solver not in ("fatrop", "hpipm"):
-            fns, note = hz.stagewise_derivatives(stage, terminal, jit)
-            if st.derivatives is None and note.startswith("stage-wise, interpreted"):
-                # compiling failed: interpreted stage maps are slower than the expanded SX
-                # derivatives (107 against 71 ms per solve, measured), so keep those
-                log.warning("MPC derivatives: %s; using the expanded SX derivatives", note)
-                self.derivatives = f"expanded SX, interpreted ({note})"
-            else:
-                opts.update(fns)
-                self.derivatives = note
         self._ng = nlp["g"].shape[0]
-        self.solver, solver_note = make_solver(st, nlp, opts, eq, stage, terminal, n, nz, nw)
-        if solver_note is not None:
-            self.derivatives = solver_note
+        self._nlp_parts = (hz, nlp, opts, eq, stage, terminal, n, nz, nw, n_coll)
+        #: IPOPT on the same NLP: the solver itself, or (fast path) the converged start and
+        #: fallback of the structured SQP, built on first use
+        self._ipopt: object | None = None
+        self._ipopt_note = ""
+        if st.solver == "hpipm":
+            self.solver, solver_note = make_solver(st, nlp, opts, eq, stage, terminal, n, nz,
+                                                   nw, n_coll)
+            self.derivatives = str(solver_note)
+        else:
+            self.solver, self.derivatives = self._make_nlpsol(st)
+            if st.solver == "ipopt":
+                self._ipopt = self.solver
+        jit = st.compiled
         if st.jit is None and not jit and st.solver != "fatrop":
             self.derivatives += (" (not compiled: RK4 shooting's stage Hessian compiles in "
                                  "minutes; pass jit=True / --jit)"
@@ -259,6 +262,37 @@ class EconomicMPC:
                 lbw[ws], ubw[ws] = lo, hi
         self._lbw, self._ubw = lbw, ubw
 
+    def _make_nlpsol(self, st: MPCSettings) -> tuple[object, str]:
+        """A CasADi ``nlpsol`` of the NLP (IPOPT, fatrop or sqpmethod) and the note on how
+        its derivatives are evaluated."""
+        hz, nlp, opts, eq, stage, terminal, n, nz, nw, n_coll = self._nlp_parts
+        opts = dict(opts)
+        note = "expanded SX, interpreted"
+        jit = st.compiled
+        stagewise = st.derivatives == "stagewise" or (st.derivatives is None and jit)
+        if stagewise and st.solver != "fatrop":
+            fns, how = hz.stagewise_derivatives(stage, terminal, jit)
+            if st.derivatives is None and how.startswith("stage-wise, interpreted"):
+                # compiling failed: interpreted stage maps are slower than the expanded SX
+                # derivatives (107 against 71 ms per solve, measured), so keep those
+                log.warning("MPC derivatives: %s; using the expanded SX derivatives", how)
+                note = f"expanded SX, interpreted ({how})"
+            else:
+                opts.update(fns)
+                note = how
+        solver, _ = make_solver(st, nlp, opts, eq, stage, terminal, n, nz, nw, n_coll)
+        return solver, note
+
+    def _ipopt_solver(self) -> object:
+        """IPOPT on the same NLP (built on first use by the fast path)."""
+        if self._ipopt is None:
+            from dataclasses import replace
+
+            self._ipopt, note = self._make_nlpsol(replace(self.settings, solver="ipopt"))
+            self._ipopt_note = note
+            self.derivatives += f"; IPOPT start and fallback: {note}"
+        return self._ipopt
+
     # ------------------------------------------------------------------ controller protocol
     def reset(self, x0: np.ndarray, u_prev: np.ndarray) -> None:
         """Forget the warm start; the next solve starts from ``x0`` held and ``u_prev``."""
@@ -274,7 +308,7 @@ class EconomicMPC:
         v = np.clip(self._u_prev / 100.0, 0, 1)
         x = z0[:N_X].copy()
         for k in range(lay.n + 1):
-            w[lay.z(k)] = self._augmented(x, v) if k > 0 else z0
+            w[lay.z(k)] = self.state_variable(x, v) if k > 0 else z0
             if k < lay.n:
                 wk = np.zeros(lay.nw_stage)
                 wk[:N_U] = v
@@ -286,9 +320,10 @@ class EconomicMPC:
                     x = z0[:N_X].copy()
         return w
 
-    def _augmented(self, z: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """A stage's state variable: the scaled state, with the previous input where the
-        state carries it."""
+    def state_variable(self, z: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """A stage's state variable from the scaled state ``z`` and the previous input
+        ``v = u / 100``: ``z``, with ``v`` appended where the state carries it (a rate limit,
+        or the structure-exploiting solvers)."""
         return np.r_[z, v] if self._prev_in_state else np.asarray(z, float).copy()
 
     def _shift(self, vec: np.ndarray, block: int, first: int) -> np.ndarray:
@@ -304,7 +339,7 @@ class EconomicMPC:
         D = np.asarray(forecast.disturbances, float)
         if D.shape[0] < n + 1:
             raise ParameterError("forecast length", D.shape[0], f"at least N + 1 = {n + 1} rows")
-        z0 = self._augmented(SCALING.to_scaled(x), self._u_prev / 100.0)
+        z0 = self.state_variable(SCALING.to_scaled(x), self._u_prev / 100.0)
         p = np.r_[z0, D[: n + 1].T.ravel(order="F"), np.asarray(forecast.price[:n], float),
                   np.asarray(forecast.carbon_intensity[:n], float),
                   [] if self._prev_in_state else self._u_prev / 100.0]
@@ -327,7 +362,23 @@ class EconomicMPC:
                 args["lam_x0"] = self._shift(self._warm["lam_x"], step, 0)
                 args["lam_g0"] = self._shift(self._warm["lam_g"], self._ng_stage, 0)
         t_wall, t_cpu = time.perf_counter(), time.process_time()
-        sol, status, iters, ok = self._solve(args)
+        fast = self.settings.solver == "hpipm"
+        if fast and self._warm is None:
+            # the structured SQP starts from a converged IPOPT solve (and its multipliers)
+            sol, status, iters, ok = self._solve(args, self._ipopt_solver())
+            status = f"{status} (IPOPT start)"
+            self.stats["ipopt_starts"] = self.stats.get("ipopt_starts", 0) + 1
+        else:
+            sol, status, iters, ok = self._solve(args)
+            if fast and not ok:
+                # a converged solve from the same shifted guess instead of a capped or failed
+                # SQP iterate
+                self.stats["ipopt_fallbacks"] = self.stats.get("ipopt_fallbacks", 0) + 1
+                primal = {key: val for key, val in args.items()
+                          if key not in ("lam_x0", "lam_g0")}
+                sol, status2, iters2, ok = self._solve(primal, self._ipopt_solver())
+                status = f"{status2} (IPOPT after SQP: {status})"
+                iters += iters2
         self.stats["solves"] += 1
         suboptimal = not ok and self._feasible_at_cap(sol, status, args)
         if suboptimal:
@@ -343,7 +394,7 @@ class EconomicMPC:
             self.stats["retries"] = self.stats.get("retries", 0) + 1
             cold = {key: val for key, val in args.items() if key not in ("lam_x0", "lam_g0")}
             cold["x0"] = self._initial_guess(z0, D)
-            sol, status2, iters2, ok = self._solve(cold)
+            sol, status2, iters2, ok = self._solve(cold, self._ipopt_solver() if fast else None)
             status = status2 if ok else f"{status}; cold retry: {status2}"
             iters += iters2
         wall, cpu = time.perf_counter() - t_wall, time.process_time() - t_cpu
@@ -438,7 +489,7 @@ class EconomicMPC:
         """The last solve's final constraint violation and stationarity residual (the
         solver's own measures: IPOPT's unscaled ``inf_pr`` and scaled ``inf_du``, the SQP's
         primal and dual residuals), recorded per step as ``kkt_primal`` and ``kkt_dual``."""
-        st = self.solver.stats()
+        st = getattr(self, "_last_solver", self.solver).stats()
         if "primal_residual" in st:
             return {"kkt_primal": float(st["primal_residual"]),
                     "kkt_dual": float(st["dual_residual"])}
@@ -446,12 +497,15 @@ class EconomicMPC:
         pr, du = it.get("inf_pr") or [np.nan], it.get("inf_du") or [np.nan]
         return {"kkt_primal": float(pr[-1]), "kkt_dual": float(du[-1])}
 
-    def _solve(self, args: dict[str, object]) -> tuple[dict | None, str, int, bool]:
+    def _solve(self, args: dict[str, object], solver: Any = None
+               ) -> tuple[dict | None, str, int, bool]:
+        solver = self.solver if solver is None else solver
+        self._last_solver = solver
         try:
-            sol = self.solver(**args)
+            sol = solver(**args)
         except RuntimeError as exc:  # solver crashed (e.g. NaN in functions)
             return None, f"solver error: {exc}", 0, False
-        st = self.solver.stats()
+        st = solver.stats()
         status = str(st.get("return_status", "unknown"))
         iters = int(st.get("iter_count", 0))
         ok = bool(st.get("success", False)) or status in SUCCESS

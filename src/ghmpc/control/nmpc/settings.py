@@ -37,7 +37,9 @@ class MPCSettings:
     transcription
         ``multiple_shooting`` or ``collocation`` (Radau, degree 3).
     solver
-        ``ipopt`` or ``fatrop``.
+        ``hpipm`` (default, the fast path: the structured SQP of :mod:`ghmpc.control.sqp`,
+        started and backed up by IPOPT), ``ipopt`` (the reference path), ``fatrop`` or
+        ``sqp`` (CasADi's sqpmethod).
     objective
         ``increment`` (ghmpc, C5) or ``faithful`` (the reference's, docs/control.md, "Economic NMPC").
     terminal_tail_s
@@ -69,7 +71,7 @@ class MPCSettings:
     dt: float = 120.0
     substeps: int = 1
     transcription: Transcription = "collocation"
-    solver: SolverName = "ipopt"
+    solver: SolverName = "hpipm"
     objective: Literal["increment", "faithful"] = "increment"
     terminal_tail_s: float | None = None
     move_penalty: float = 1e-6
@@ -98,9 +100,6 @@ class MPCSettings:
                                  "'multiple_shooting' or 'collocation'")
         if self.solver not in ("ipopt", "fatrop", "sqp", "hpipm"):
             raise ParameterError("solver", self.solver, "'hpipm', 'ipopt', 'fatrop' or 'sqp'")
-        if self.solver == "hpipm" and self.transcription != "multiple_shooting":
-            raise ParameterError("transcription", self.transcription,
-                                 "'multiple_shooting' with solver 'hpipm'")
         if self.derivatives not in (None, "stagewise", "expanded"):
             raise ParameterError("derivatives", self.derivatives, "'stagewise', 'expanded' or None")
         if self.hessian not in ("exact", "limited-memory"):

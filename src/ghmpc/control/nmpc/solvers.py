@@ -8,6 +8,10 @@ import casadi as ca
 
 from ghmpc.control.nmpc.settings import MPCSettings
 
+#: SQP iterations before the fast path hands a step to IPOPT: a warm-started solve converges
+#: in 1-3 (measured), so more mean a hard step that IPOPT solves faster
+SQP_MAX_ITER = 10
+
 
 def ipopt_warm_options() -> dict[str, object]:
     """IPOPT is warm-started with the shifted primal solution only: restarting from the
@@ -47,7 +51,7 @@ def fatrop_options(st: MPCSettings, equality: list[bool]) -> dict[str, object]:
 
 def make_solver(st: MPCSettings, nlp: dict[str, Any], opts: dict[str, Any],
                 equality: list[bool], stage: ca.Function, terminal: ca.Function | None,
-                n: int, nz: int, nw: int) -> tuple[Any, str | None]:
+                n: int, nz: int, nw: int, n_alg: int = 0) -> tuple[Any, str | None]:
     """The solver object (a CasADi ``nlpsol``, or the structured SQP with the same call
     signature) and, for the SQP, the note on how its stage functions are evaluated."""
     if st.solver == "hpipm":
@@ -56,8 +60,8 @@ def make_solver(st: MPCSettings, nlp: dict[str, Any], opts: dict[str, Any],
 
         sqp = StructuredSQP(stage, terminal, n, nz, nw,
                             SQPOptions(tol_pr=st.tol, tol_du=st.tol,
-                                       max_iter=min(st.max_iter, 30)),
-                            compile=compile_functions if st.compiled else None)
+                                       max_iter=min(st.max_iter, SQP_MAX_ITER)),
+                            compile=compile_functions if st.compiled else None, n_alg=n_alg)
         return sqp, f"stage-wise SQP + HPIPM, {sqp.note}"
     if st.solver == "ipopt":
         opts = {**opts, "ipopt": ipopt_options(st)}

@@ -1,0 +1,133 @@
+"""The stage-by-stage linear algebra of the structured SQP (:mod:`ghmpc.control.sqp`), compiled
+with numba.
+
+Each SQP iteration condenses 30-60 stages (a 37 x 37 solve each) and runs one backward
+recursion over them (small matrix products and an 8 x 8 eigendecomposition per stage). Written
+with numpy, the per-call overhead of those small operations cost 3 ms per iteration, as much as
+the QP itself (measured); compiled, they cost a few hundred microseconds. numba caches the
+machine code next to this file (or in ``NUMBA_CACHE_DIR``), so only the first process compiles.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def condense(E: np.ndarray, e: np.ndarray, ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per stage, ``E_r dr = -(e + E_s ds)`` solved as ``dr = M ds + m``.
+
+    ``E`` (n, n_eq, ns + n_eq) holds ``[E_s, E_r]``, ``e`` (n, n_eq) the residuals. Returns
+    ``M`` (n, n_eq, ns), ``m`` (n, n_eq) and ``E_r^{-1}`` (n, n_eq, n_eq), which the
+    multiplier recovery reuses.
+    """
+    n, neq = E.shape[0], E.shape[1]
+    M = np.empty((n, neq, ns))
+    m = np.empty((n, neq))
+    inv = np.empty((n, neq, neq))
+    for k in range(n):
+        Ei = np.linalg.inv(np.ascontiguousarray(E[k, :, ns:]))
+        inv[k] = Ei
+        M[k] = -(Ei @ np.ascontiguousarray(E[k, :, :ns]))
+        m[k] = -(Ei @ np.ascontiguousarray(e[k]))
+    return M, m, inv
+
+
+@njit(cache=True)
+def eliminated_multipliers(inv: np.ndarray, force: np.ndarray) -> np.ndarray:
+    """``mu_k = -E_r^{-T} force_k`` for every stage."""
+    n, neq = force.shape
+    mu = np.empty((n, neq))
+    for k in range(n):
+        mu[k] = -(np.ascontiguousarray(inv[k].T) @ np.ascontiguousarray(force[k]))
+    return mu
+
+
+@njit(cache=True)
+def shift_curvature(Hr: np.ndarray, Ht: np.ndarray, gr: np.ndarray, AB: np.ndarray,
+                    b: np.ndarray, nz: int, min_eig: float, active: np.ndarray,
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A convex QP with the same solution wherever the horizon's reduced Hessian is positive
+    definite (the convexification of Verschueren, Zanon, Quirynen & Diehl 2017, SIAM J. Optim.
+    27(4)).
+
+    Adding ``1/2 dz_{k+1}^T P_{k+1} dz_{k+1}`` to stage ``k`` (written through the dynamics
+    ``dz_{k+1} = [A_k B_k] ds_k + b_k``, ``AB`` and ``b``) and subtracting it from stage ``k + 1``
+    leaves the objective unchanged on the dynamics. ``P_k`` from a backward Riccati recursion
+    from ``P_N = Ht`` (the terminal block, which becomes zero) makes every stage block
+    ``[[S^T R^-1 S, S^T], [S, R]]`` positive semidefinite. A stage's reduced Hessian ``R`` in
+    its free controls is changed only where it is not positive definite: eigen-directions with
+    curvature below ``min_eig`` get ``min_eig`` and lose their coupling ``S`` to the state, so
+    that the QP takes them to their bounds (as an eigenvalue clip does) without ``1/min_eig``
+    entering the recursion. Free controls in ``active`` (n, nq), held at a bound by their
+    multiplier, are left out of the recursion with only their own curvature: that does not
+    change the step while they stay there.
+
+    Returns the new stage blocks (n, ns, ns), the stage gradients and ``P_{k+1}`` per stage
+    (the QP's dynamics multipliers are those of the unshifted QP minus ``P_{k+1} dz_{k+1}``).
+    """
+    n, ns = Hr.shape[0], Hr.shape[1]
+    nq = ns - nz
+    out = np.empty_like(Hr)
+    gr = gr.copy()
+    P_next = np.empty((n, nz, nz))
+    P = np.ascontiguousarray(Ht).copy()
+    idx = np.empty(nq, np.int64)
+    for k in range(n - 1, -1, -1):
+        F = np.ascontiguousarray(AB[k])
+        PF = P @ F
+        Gk = Hr[k] + np.ascontiguousarray(F.T) @ PF
+        gr[k] += np.ascontiguousarray(PF.T) @ np.ascontiguousarray(b[k])
+        P_next[k] = P
+        nf = 0
+        for j in range(nq):
+            if not active[k, j]:
+                idx[nf] = j
+                nf += 1
+        S = np.zeros((nq, nz))
+        R = np.zeros((nq, nq))
+        for j in range(nq):  # a control held at a bound: its own curvature, no coupling
+            if active[k, j]:
+                R[j, j] = max(abs(Gk[nz + j, nz + j]), min_eig)
+        SK = np.zeros((nz, nz))
+        if nf > 0:
+            Rf = np.empty((nf, nf))
+            Sf = np.empty((nf, nz))
+            for a in range(nf):
+                ia = nz + idx[a]
+                Sf[a] = Gk[ia, :nz]
+                for c in range(nf):
+                    ic = nz + idx[c]
+                    Rf[a, c] = 0.5 * (Gk[ia, ic] + Gk[ic, ia])
+            lam, V = np.linalg.eigh(Rf)
+            W = np.ascontiguousarray(V.T) @ Sf  # (nf, nz): the coupling per eigen-direction
+            Ws = np.empty_like(W)
+            lam_c = np.empty(nf)
+            for a in range(nf):
+                if lam[a] >= min_eig:
+                    Ws[a] = W[a] / lam[a]
+                    lam_c[a] = lam[a]
+                else:  # flat or negative: curvature min_eig, decoupled from the state
+                    W[a] = 0.0
+                    Ws[a] = 0.0
+                    lam_c[a] = min_eig
+            SK = np.ascontiguousarray(W.T) @ Ws
+            S_f = V @ W
+            R_f = (V * lam_c) @ np.ascontiguousarray(V.T)
+            for a in range(nf):
+                S[idx[a]] = S_f[a]
+                for c in range(nf):
+                    R[idx[a], idx[c]] = R_f[a, c]
+        P = Gk[:nz, :nz] - SK
+        P = 0.5 * (P + np.ascontiguousarray(P.T))
+        for i in range(nz):
+            for j in range(nz):
+                out[k, i, j] = SK[i, j] + (min_eig if i == j else 0.0)
+        out[k, :nz, nz:] = S.T
+        out[k, nz:, :nz] = S
+        out[k, nz:, nz:] = R
+    return out, gr, P_next
+
+
+__all__ = ["condense", "eliminated_multipliers", "shift_curvature"]
