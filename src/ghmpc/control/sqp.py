@@ -99,6 +99,8 @@ class SQPOptions:
     #: from the third iteration on, a residual that falls by less than this factor ends the
     #: solve as ``Stalled`` (the fast path then hands the step to IPOPT)
     stall_ratio: float = 0.3
+    #: the convexification the solve goes on with when ``riccati`` stalls (``none``: stop)
+    stall_fallback: str = "none"
 
 
 class StructuredSQP:
@@ -285,6 +287,8 @@ class StructuredSQP:
         # a warm start from the previous plan may violate the new bounds by a hair
         w = np.clip(w, lbx, ubx)
         status, it, t_qp, t_eval, qp_iters = "Maximum_Iterations_Exceeded", 0, 0.0, 0.0, 0
+        mode, since = opt.convexify, 0
+        self._switched = False
         ev = None
         pr = du = np.inf
         for it in range(opt.max_iter + 1):
@@ -301,13 +305,20 @@ class StructuredSQP:
                 break
             if it == opt.max_iter:
                 break
-            if it >= 2 and max(pr / max(pr_prev, opt.tol_pr), du / max(du_prev, opt.tol_du)) \
+            # a Newton step from the shifted plan cuts the residuals by 100x or more (measured);
+            # less, from the first step on, is a step outside Newton's region
+            if it >= since + (1 if mode == "riccati" else 2) and \
+                    max(pr / max(pr_prev, opt.tol_pr), du / max(du_prev, opt.tol_du)) \
                     > opt.stall_ratio:
                 # no longer converging fast: a Newton step on a modified Hessian (measured:
-                # a negative reduced curvature in a free control); the caller hands the step
-                # to a globalised solver instead of iterating on
-                status = "Stalled"
-                break
+                # a negative reduced curvature in a free control, 3 % of the steps)
+                if mode == "riccati" and opt.stall_fallback != "none":
+                    # the stage-wise clip converges more slowly but does not stall (measured)
+                    mode, since = opt.stall_fallback, it
+                    self._switched = True
+                else:  # the caller hands the step to a globalised solver
+                    status = "Stalled"
+                    break
             te = time.perf_counter()
             ev["hess"] = self._hessian(ev, lam_g)
             t_eval += time.perf_counter() - te
@@ -315,7 +326,7 @@ class StructuredSQP:
                 status = "Invalid_Number_Detected"
                 break
             tq = time.perf_counter()
-            step = self._qp_step(w, ev, lbx, ubx, lbg, ubg, lam_x)
+            step = self._qp_step(w, ev, lbx, ubx, lbg, ubg, lam_x, mode)
             t_qp += time.perf_counter() - tq
             if step is None:
                 status = "Search_Direction_Failed"
@@ -329,17 +340,18 @@ class StructuredSQP:
             "iter_count": it, "qp_iterations": qp_iters, "primal_residual": pr,
             "dual_residual": du, "t_wall_total": time.perf_counter() - t0,
             "t_wall_nlp_stage": t_eval, "t_wall_qp": t_qp,
+            # the solve went on with the stage-wise clip after the curvature shift stalled
+            "convexify_switched": self._switched,
         }
         f = self._objective(ev) if ev is not None else np.nan
         g = ev["g"] if ev is not None else np.full(self.n * self.ng, np.nan)
         return {"x": w, "f": f, "g": g, "lam_g": lam_g, "lam_x": lam_x}
 
     def _qp_step(self, w: np.ndarray, ev: dict[str, Any], lbx: np.ndarray, ubx: np.ndarray,
-                 lbg: np.ndarray, ubg: np.ndarray, lam_x: np.ndarray,
+                 lbg: np.ndarray, ubg: np.ndarray, lam_x: np.ndarray, mode: str,
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int] | None:
         n, nz, ns, ny, ng, n_eq = self.n, self.nz, self.ns, self.ny, self.ng, self.n_eq
-        J, gv, H = ev["jac"], ev["g"].reshape(n, ng), ev["hess"]
-        H = 0.5 * (H + H.transpose(0, 2, 1))
+        J, gv, H = ev["jac"], ev["g"].reshape(n, ng), ev["hess"]  # H: symmetric blocks
         E, G = J[:, :n_eq, :], J[:, n_eq:, :]
         # 1. condense: dr = M ds + m from E_s ds + E_r dr + e = 0
         try:
@@ -347,16 +359,9 @@ class StructuredSQP:
                                             np.ascontiguousarray(gv[:, :n_eq]), ns)
         except Exception:  # a singular E_r (numba raises LinAlgError or ValueError)
             return None
-        T = np.concatenate([np.broadcast_to(np.eye(ns), (n, ns, ns)), M], axis=1)  # (n, ny, ns)
-        t0 = np.concatenate([np.zeros((n, ns)), m], axis=1)  # (n, ny)
         # 2. the reduced Hessian and gradient, the inequality rows in (z_k, q_k)
-        HT = H @ T
-        Hr = T.transpose(0, 2, 1) @ HT
-        Hr = 0.5 * (Hr + Hr.transpose(0, 2, 1))
-        gfull = ev["grad"] + np.einsum("kij,kj->ki", H, t0)
-        gr = np.einsum("kyi,ky->ki", T, gfull)
-        Gr = G @ T
-        g_in = gv[:, n_eq:] + np.einsum("kiy,ky->ki", G, t0)
+        c = np.ascontiguousarray
+        Hr, gr, Gr, g_in = kernels.reduce(c(H), c(ev["grad"]), c(G), c(gv[:, n_eq:]), M, m)
         AB = M[:, -nz:, :]  # dz_{k+1} = [A B] ds_k + b_k
         b = m[:, -nz:]
         if self._terminal is not None:
@@ -364,7 +369,7 @@ class StructuredSQP:
         else:
             Ht, g_t = np.zeros((nz, nz)), np.zeros(nz)
         shift = None
-        if self.opt.convexify == "riccati":
+        if mode == "riccati":
             # free controls held at a bound by their multiplier: the recursion treats them as
             # fixed (their curvature does not matter while they stay there)
             qi = self._y_idx[:, nz: ns]
@@ -377,8 +382,8 @@ class StructuredSQP:
                 active)
             Ht = self.opt.min_eig * np.eye(nz)  # the terminal curvature is shifted into N-1
         else:
-            Hr = _convexify(Hr, self.opt.min_eig, self.opt.convexify)
-            Ht = _convexify(Ht[None], self.opt.min_eig, self.opt.convexify)[0] \
+            Hr = _convexify(Hr, self.opt.min_eig, mode)
+            Ht = _convexify(Ht[None], self.opt.min_eig, mode)[0] \
                 if self._terminal is not None else self.opt.min_eig * np.eye(nz)
         h_nz = np.concatenate([Hr.transpose(0, 2, 1).ravel(), Ht.ravel(order="F")])[self._h_perm]
         # rows [dyn_k; ineq_k], column-major per stage block

@@ -35,6 +35,42 @@ def condense(E: np.ndarray, e: np.ndarray, ns: int) -> tuple[np.ndarray, np.ndar
 
 
 @njit(cache=True)
+def reduce(H: np.ndarray, grad: np.ndarray, G: np.ndarray, g_in: np.ndarray, M: np.ndarray,
+           m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Each stage's QP terms in ``s = (z_k, q_k)`` once ``dr = M ds + m`` is substituted.
+
+    With ``T = [I; M]`` and ``t = [0; m]``: the Hessian ``T^T H T``, the gradient
+    ``T^T (grad + H t)``, the inequality rows ``G T`` and their offset ``g_in + G t``, written
+    blockwise (``H_ss + H_sr M + (H_sr M)^T + M^T H_rr M``) to skip the identity's products.
+    """
+    n, ns = H.shape[0], M.shape[2]
+    n_in = G.shape[1]
+    Hr = np.empty((n, ns, ns))
+    gr = np.empty((n, ns))
+    Gr = np.empty((n, n_in, ns))
+    gi = np.empty((n, n_in))
+    for k in range(n):
+        Hk = H[k]
+        Mk = np.ascontiguousarray(M[k])
+        Hsr = np.ascontiguousarray(Hk[:ns, ns:])
+        Hrr = np.ascontiguousarray(Hk[ns:, ns:])
+        HrrM = Hrr @ Mk
+        X = Hsr @ Mk
+        Hr[k] = Hk[:ns, :ns] + X + X.T + np.ascontiguousarray(Mk.T) @ HrrM
+        mk = np.ascontiguousarray(m[k])
+        gf_s = grad[k, :ns] + Hsr @ mk
+        gf_r = grad[k, ns:] + Hrr @ mk
+        gr[k] = gf_s + np.ascontiguousarray(Mk.T) @ gf_r
+        if n_in:
+            Gk = G[k]
+            Gs = np.ascontiguousarray(Gk[:, :ns])
+            Grr = np.ascontiguousarray(Gk[:, ns:])
+            Gr[k] = Gs + Grr @ Mk
+            gi[k] = g_in[k] + Grr @ mk
+    return Hr, gr, Gr, gi
+
+
+@njit(cache=True)
 def eliminated_multipliers(inv: np.ndarray, force: np.ndarray) -> np.ndarray:
     """``mu_k = -E_r^{-T} force_k`` for every stage."""
     n, neq = force.shape
@@ -130,4 +166,4 @@ def shift_curvature(Hr: np.ndarray, Ht: np.ndarray, gr: np.ndarray, AB: np.ndarr
     return out, gr, P_next
 
 
-__all__ = ["condense", "eliminated_multipliers", "shift_curvature"]
+__all__ = ["condense", "eliminated_multipliers", "reduce", "shift_curvature"]
