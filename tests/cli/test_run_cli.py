@@ -101,15 +101,26 @@ def test_faithful_no_control_runs_through_calm_wind(tmp_path):
     assert kpis["meta"]["calm_grid_points"] > 0 and kpis["meta"]["n_steps"] == 1440
 
 
-def test_run_with_the_structured_sqp(tmp_path):
-    """`--solver hpipm` runs the experimental SQP on the RK4-shooting NLP and records both in
-    scenario.json, so that `--scenario` replays it with the same solver."""
-    out = tmp_path / "sqp"
-    res = runner.invoke(app, ["run", "--controller", "nempc", "--solver", "hpipm", *SHORT,
-                              "--out", str(out)])
+def test_run_defaults_to_the_fast_path_and_ipopt_stays_the_reference(tmp_path):
+    """`ghmpc run` solves with the structured SQP (IPOPT starts it) and records the solver in
+    scenario.json, so that `--scenario` replays it; `--solver ipopt` is the reference path."""
+    out = tmp_path / "fast"
+    res = runner.invoke(app, ["run", "--controller", "nempc", *SHORT, "--out", str(out)])
     assert res.exit_code == 0, res.output
     scenario = json.loads((out / "scenario.json").read_text())
-    assert scenario["solver"] == "hpipm" and scenario["transcription"] == "multiple_shooting"
+    assert scenario["solver"] == "hpipm" and scenario["transcription"] == "collocation"
     frame = pd.read_parquet(out / "trajectory.parquet")
-    assert frame["solver_status"].iloc[:-1].notna().all()
-    assert json.loads((out / "kpis.json").read_text())["solver"]["converged_share"] > 0.5
+    status = frame["solver_status"].iloc[:-1]
+    assert status.iloc[0].endswith("(IPOPT start)")
+    assert (status == "Solve_Succeeded").sum() >= len(status) // 2  # the SQP's own steps
+    kpis = json.loads((out / "kpis.json").read_text())
+    assert kpis["solver"]["converged_share"] >= 0.9
+    assert kpis["meta"]["mpc_derivatives"].startswith("stage-wise SQP + HPIPM")
+    assert "MPC derivatives: stage-wise SQP + HPIPM" in (out / "report.md").read_text()
+    ref = tmp_path / "ref"
+    res = runner.invoke(app, ["run", "--controller", "nempc", "--solver", "ipopt", *SHORT,
+                              "--out", str(ref)])
+    assert res.exit_code == 0, res.output
+    ref_status = pd.read_parquet(ref / "trajectory.parquet")["solver_status"].iloc[:-1]
+    assert not ref_status.str.contains("IPOPT start").any()
+    assert json.loads((ref / "scenario.json").read_text())["solver"] == "ipopt"
