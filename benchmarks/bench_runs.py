@@ -53,7 +53,9 @@ def main() -> None:
         run = [*GHMPC, "run", "--controller", "nempc", "--days", "1", "--dt", "120",
                "--horizon", "30", "-q", "--overwrite"]
         if not args.skip_cold:
-            cold_env = {**env, "GHMPC_CACHE_DIR": str(Path(tmp) / "cache")}
+            # nothing compiled yet: neither the CasADi stage libraries nor numba's kernels
+            cold_env = {**env, "GHMPC_CACHE_DIR": str(Path(tmp) / "cache"),
+                        "NUMBA_CACHE_DIR": str(Path(tmp) / "numba")}
             results["run_1day_nempc_empty_cache"] = timed([*run, "--out", f"{tmp}/cold"], cold_env)
         timed([*run, "--out", f"{tmp}/warmup"], env)  # fills the default cache if needed
         results["run_1day_nempc_cached"] = timed([*run, "--out", f"{tmp}/cached"], env)
@@ -61,6 +63,9 @@ def main() -> None:
         results["run_1day_nempc_cached"]["mpc_derivatives"] = kpis["meta"].get("mpc_derivatives")
         results["run_1day_nempc_cached"]["solve_median_ms"] = \
             1e3 * kpis["solver"]["solve_time_median_s"]
+        results["run_1day_nempc_cached"]["converged_share"] = kpis["solver"]["converged_share"]
+        results["run_1day_nempc_cached"]["status_counts"] = kpis["solver"]["status_counts"]
+        results["run_1day_nempc_cached"]["build_s"] = kpis["meta"].get("build_s")
         league = [*GHMPC, "league", "--days", "1", "--dt", "120", "--horizon", "30",
                   "--controllers", "none,rule,nempc", "--jit", "-q", "--out", f"{tmp}/league"]
         results["make_run_league"] = timed(league, env)

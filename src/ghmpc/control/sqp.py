@@ -99,6 +99,8 @@ class SQPOptions:
     #: from the third iteration on, a residual that falls by less than this factor ends the
     #: solve as ``Stalled`` (the fast path then hands the step to IPOPT)
     stall_ratio: float = 0.3
+    #: shorter steps (1/2, 1/4 of the last) tried per solve before it ends as stalled
+    max_backtracks: int = 8
     #: the convexification the solve goes on with when ``riccati`` stalls (``none``: stop)
     stall_fallback: str = "none"
 
@@ -140,11 +142,13 @@ class StructuredSQP:
         pr, ci = ca.SX.sym("price"), ca.SX.sym("ci")
         lam = ca.SX.sym("lam", ng)
         g, cost = stage(y[:nz], y[nz: nz + nw], y[nz + nw:], d, pr, ci)
-        jac = ca.densify(ca.jacobian(g, y))
+        jac_sp = ca.jacobian(g, y)
+        jac = ca.densify(jac_sp)
         # the dependent variables must be defined by the equalities
-        dep = ca.Function("dep", [y, d, pr, ci], [jac[:n_eq, ns:]])
-        if n_eq and ca.sprank(dep.sparsity_out(0)) < n_eq:
+        dep = jac_sp[:n_eq, ns:].sparsity()
+        if n_eq and ca.sprank(dep) < n_eq:
             raise ValueError("the dynamics rows do not define the dependent variables")
+        self._blocks = _unit_rows(dep, n_eq)
         grad = ca.densify(ca.gradient(cost, y))
         hess = ca.densify(ca.hessian(cost + ca.dot(lam, g), y)[0])
         # two functions: the residual check needs no Hessian, and a converged warm start
@@ -289,6 +293,7 @@ class StructuredSQP:
         status, it, t_qp, t_eval, qp_iters = "Maximum_Iterations_Exceeded", 0, 0.0, 0.0, 0
         mode, since = opt.convexify, 0
         self._switched = False
+        backtracks, last = 0, None
         ev = None
         pr = du = np.inf
         for it in range(opt.max_iter + 1):
@@ -307,9 +312,25 @@ class StructuredSQP:
                 break
             # a Newton step from the shifted plan cuts the residuals by 100x or more (measured);
             # less, from the first step on, is a step outside Newton's region
-            if it >= since + (1 if mode == "riccati" else 2) and \
-                    max(pr / max(pr_prev, opt.tol_pr), du / max(du_prev, opt.tol_du)) \
-                    > opt.stall_ratio:
+            stalled = it >= since + (1 if mode == "riccati" else 2) and \
+                max(pr / max(pr_prev, opt.tol_pr), du / max(du_prev, opt.tol_du)) > opt.stall_ratio
+            if stalled and backtracks < opt.max_backtracks and last is not None:
+                # a shorter step along the last one, if it lowers the residuals enough
+                r_prev = max(pr_prev / opt.tol_pr, du_prev / opt.tol_du)
+                w0, lg0, lx0, dw0, lg1, lx1 = last
+                for alpha in (0.5, 0.25):
+                    backtracks += 1
+                    w_a = np.clip(w0 + alpha * dw0, lbx, ubx)
+                    lg_a, lx_a = lg0 + alpha * (lg1 - lg0), lx0 + alpha * (lx1 - lx0)
+                    ev_a = self._evaluate(w_a, p)
+                    if not np.all(np.isfinite(ev_a["g"])):
+                        continue
+                    pr_a, du_a = self._residuals(w_a, ev_a, lg_a, lx_a, lbx, ubx, lbg, ubg)
+                    if max(pr_a / opt.tol_pr, du_a / opt.tol_du) <= (1 - 0.1 * alpha) * r_prev:
+                        w, lam_g, lam_x, ev, pr, du = w_a, lg_a, lx_a, ev_a, pr_a, du_a
+                        stalled, since = False, it
+                        break
+            if stalled:
                 # no longer converging fast: a Newton step on a modified Hessian (measured:
                 # a negative reduced curvature in a free control, 3 % of the steps)
                 if mode == "riccati" and opt.stall_fallback != "none":
@@ -333,6 +354,7 @@ class StructuredSQP:
                 break
             dw, lam_g_new, lam_x_new, n_qp = step
             qp_iters += n_qp
+            last = (w, lam_g, lam_x, dw, lam_g_new, lam_x_new)
             w = np.clip(w + dw, lbx, ubx)
             lam_g, lam_x = lam_g_new, lam_x_new
         self._stats = {
@@ -355,8 +377,8 @@ class StructuredSQP:
         E, G = J[:, :n_eq, :], J[:, n_eq:, :]
         # 1. condense: dr = M ds + m from E_s ds + E_r dr + e = 0
         try:
-            M, m, Er_inv = kernels.condense(np.ascontiguousarray(E),
-                                            np.ascontiguousarray(gv[:, :n_eq]), ns)
+            M, m, Er_inv, Er_diag = kernels.condense(
+                np.ascontiguousarray(E), np.ascontiguousarray(gv[:, :n_eq]), ns, *self._blocks)
         except Exception:  # a singular E_r (numba raises LinAlgError or ValueError)
             return None
         # 2. the reduced Hessian and gradient, the inequality rows in (z_k, q_k)
@@ -424,7 +446,8 @@ class StructuredSQP:
         force = (np.einsum("kij,kj->ki", H, dy) + ev["grad"])[:, ns:] \
             + np.einsum("kir,ki->kr", G[:, :, ns:], nu)
         force[:, -nz:] += pi
-        mu = kernels.eliminated_multipliers(Er_inv, np.ascontiguousarray(force))
+        mu = kernels.eliminated_multipliers(Er_inv, Er_diag, np.ascontiguousarray(force),
+                                            *self._blocks)
         lam_g = np.concatenate([mu, nu], axis=1).ravel()
         lam_x = np.zeros(self.nv)
         lam_x[si] = lam_xq
@@ -466,6 +489,23 @@ class _Buffered:
 
     def stats(self) -> dict[str, Any]:
         return dict(self._buf.stats())
+
+
+def _unit_rows(sp: ca.Sparsity, n_eq: int
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The rows of ``E_r`` (pattern ``sp``) with a single entry in a column that no other row
+    has, and those columns (solved by a division), and the remaining rows and columns (one
+    square solve): ``core_r, core_c, unit_r, unit_c``."""
+    rows, cols = (np.array(v, np.int64) for v in sp.get_triplet())
+    per_row = np.bincount(rows, minlength=n_eq)
+    per_col = np.bincount(cols, minlength=n_eq)
+    unit = [(r, c) for r, c in zip(rows, cols, strict=True)
+            if per_row[r] == 1 and per_col[c] == 1]
+    unit_r = np.array([r for r, _ in unit], np.int64)
+    unit_c = np.array([c for _, c in unit], np.int64)
+    core_r = np.setdiff1d(np.arange(n_eq), unit_r)
+    core_c = np.setdiff1d(np.arange(n_eq), unit_c)
+    return core_r, core_c, unit_r, unit_c
 
 
 def _convexify(H: np.ndarray, min_eig: float, how: str) -> np.ndarray:

@@ -15,23 +15,46 @@ from numba import njit
 
 
 @njit(cache=True)
-def condense(E: np.ndarray, e: np.ndarray, ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def condense(E: np.ndarray, e: np.ndarray, ns: int, core_r: np.ndarray, core_c: np.ndarray,
+             unit_r: np.ndarray, unit_c: np.ndarray,
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per stage, ``E_r dr = -(e + E_s ds)`` solved as ``dr = M ds + m``.
 
-    ``E`` (n, n_eq, ns + n_eq) holds ``[E_s, E_r]``, ``e`` (n, n_eq) the residuals. Returns
-    ``M`` (n, n_eq, ns), ``m`` (n, n_eq) and ``E_r^{-1}`` (n, n_eq, n_eq), which the
-    multiplier recovery reuses.
+    ``E`` (n, n_eq, ns + n_eq) holds ``[E_s, E_r]``, ``e`` (n, n_eq) the residuals. Rows
+    ``unit_r`` have one entry in ``E_r``, in the columns ``unit_c`` that no other row has (the
+    previous-input rows ``v_prev' - v = 0``): they are divided out; the other rows and columns
+    (``core_r``, ``core_c``) are one square solve. Returns ``M`` (n, n_eq, ns), ``m``
+    (n, n_eq), the core blocks' inverses and the unit entries, which the multiplier recovery
+    reuses.
     """
     n, neq = E.shape[0], E.shape[1]
+    nc, nu = core_r.size, unit_r.size
     M = np.empty((n, neq, ns))
     m = np.empty((n, neq))
-    inv = np.empty((n, neq, neq))
+    inv = np.empty((n, nc, nc))
+    diag = np.empty((n, nu))
+    Ec = np.empty((nc, nc))
+    Rc = np.empty((nc, ns + 1))
     for k in range(n):
-        Ei = np.linalg.inv(np.ascontiguousarray(E[k, :, ns:]))
-        inv[k] = Ei
-        M[k] = -(Ei @ np.ascontiguousarray(E[k, :, :ns]))
-        m[k] = -(Ei @ np.ascontiguousarray(e[k]))
-    return M, m, inv
+        Ek = E[k]
+        for a in range(nc):
+            for b in range(nc):
+                Ec[a, b] = Ek[core_r[a], ns + core_c[b]]
+            Rc[a, :ns] = Ek[core_r[a], :ns]
+            Rc[a, ns] = e[k, core_r[a]]
+        if nc:
+            Ei = np.linalg.inv(Ec)
+            inv[k] = Ei
+            X = Ei @ Rc
+            for a in range(nc):
+                M[k, core_c[a]] = -X[a, :ns]
+                m[k, core_c[a]] = -X[a, ns]
+        for a in range(nu):
+            d = Ek[unit_r[a], ns + unit_c[a]]
+            diag[k, a] = d
+            M[k, unit_c[a]] = -Ek[unit_r[a], :ns] / d
+            m[k, unit_c[a]] = -e[k, unit_r[a]] / d
+    return M, m, inv, diag
 
 
 @njit(cache=True)
@@ -71,12 +94,23 @@ def reduce(H: np.ndarray, grad: np.ndarray, G: np.ndarray, g_in: np.ndarray, M: 
 
 
 @njit(cache=True)
-def eliminated_multipliers(inv: np.ndarray, force: np.ndarray) -> np.ndarray:
-    """``mu_k = -E_r^{-T} force_k`` for every stage."""
+def eliminated_multipliers(inv: np.ndarray, diag: np.ndarray, force: np.ndarray,
+                           core_r: np.ndarray, core_c: np.ndarray, unit_r: np.ndarray,
+                           unit_c: np.ndarray) -> np.ndarray:
+    """``mu_k = -E_r^{-T} force_k`` for every stage, from :func:`condense`'s blocks."""
     n, neq = force.shape
+    nc = core_r.size
     mu = np.empty((n, neq))
+    fc = np.empty(nc)
     for k in range(n):
-        mu[k] = -(np.ascontiguousarray(inv[k].T) @ np.ascontiguousarray(force[k]))
+        for a in range(nc):
+            fc[a] = force[k, core_c[a]]
+        if nc:
+            x = np.ascontiguousarray(inv[k].T) @ fc
+            for a in range(nc):
+                mu[k, core_r[a]] = -x[a]
+        for a in range(unit_r.size):
+            mu[k, unit_r[a]] = -force[k, unit_c[a]] / diag[k, a]
     return mu
 
 
