@@ -26,7 +26,8 @@ from pathlib import Path
 
 OUT = Path(__file__).parent / "results" / "runs.json"
 GHMPC = [sys.executable, "-m", "ghmpc.cli"]
-TARGETS_S = {"run_1day_nempc_cached": 15.0, "make_run_league": 60.0}
+TARGETS_S = {"run_1day_nempc_cached": 15.0, "make_run_league": 60.0,
+             "make_run_league_empty_cache": 60.0}
 
 
 def timed(cmd: list[str], env: dict[str, str]) -> dict[str, object]:
@@ -69,7 +70,14 @@ def main() -> None:
         league = [*GHMPC, "league", "--days", "1", "--dt", "120", "--horizon", "30",
                   "--controllers", "none,rule,nempc", "--jit", "-q", "--out", f"{tmp}/league"]
         results["make_run_league"] = timed(league, env)
+        if not args.skip_cold:  # what `make run` costs right after the install
+            cold_env = {**env, "GHMPC_CACHE_DIR": str(Path(tmp) / "cache2"),
+                        "NUMBA_CACHE_DIR": str(Path(tmp) / "numba2")}
+            results["make_run_league_empty_cache"] = timed(
+                [*league[:-1], f"{tmp}/league_cold"], cold_env)
     for key, target in TARGETS_S.items():
+        if key not in results:
+            continue
         r = results[key]
         assert isinstance(r, dict)
         r["target_s"] = target

@@ -10,9 +10,13 @@ from distributed.diagnostics.plugin import WorkerPlugin
 
 
 def warm_up() -> None:
-    """Import the model, the controller and the app's run code."""
+    """Import the model, the controller and the app's run code, and load the fast path's
+    compiled kernels (compiling them on a fresh machine)."""
     import ghmpc.app.layers  # noqa: F401
     import ghmpc.control.runner  # noqa: F401
+    from ghmpc.control.sqp_kernels import warm
+
+    warm()
 
 
 class WarmWorker(WorkerPlugin):

@@ -200,4 +200,18 @@ def shift_curvature(Hr: np.ndarray, Ht: np.ndarray, gr: np.ndarray, AB: np.ndarr
     return out, gr, P_next
 
 
-__all__ = ["condense", "eliminated_multipliers", "reduce", "shift_curvature"]
+def warm() -> None:
+    """Compile (or load from numba's cache) every kernel for the argument types the SQP
+    passes, on tiny arrays: a first run then does not pay for it (the app's workers call it
+    as they start)."""
+    idx = np.arange(2, dtype=np.int64)
+    none = np.zeros(0, np.int64)
+    M, m, inv, diag = condense(np.ones((1, 2, 3)) + np.eye(2, 3)[None], np.ones((1, 2)), 1,
+                               idx, idx, none, none)
+    reduce(np.eye(3)[None].copy(), np.ones((1, 3)), np.ones((1, 1, 3)), np.ones((1, 1)), M, m)
+    eliminated_multipliers(inv, diag, np.ones((1, 2)), idx, idx, none, none)
+    shift_curvature(np.eye(2)[None].copy(), np.eye(1), np.ones((1, 2)), np.ones((1, 1, 2)),
+                    np.ones((1, 1)), 1, 1e-6, np.zeros((1, 1), np.bool_))
+
+
+__all__ = ["condense", "eliminated_multipliers", "reduce", "shift_curvature", "warm"]
