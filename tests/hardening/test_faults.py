@@ -190,19 +190,22 @@ def _kpis(model, result, series, n):
     return compute_kpis(model, result.frame, DT, series.price[:n], series.carbon_intensity[:n])
 
 
-def test_infeasible_start_falls_back_is_counted_and_recovers(setup):
+@pytest.mark.parametrize("solver", ["hpipm", "ipopt"])
+def test_infeasible_start_falls_back_is_counted_and_recovers(setup, solver):
     """A previous input of 250 % under a 1 %/step rate limit: the first NLP is infeasible. The
-    fallback holds the input within its bounds, so the next steps are feasible again."""
+    fallback holds the input within its bounds, so the next steps are feasible again (for the
+    fast path the first step is IPOPT's start, and so is the next one after the fallback)."""
     from ghmpc.control.closed_loop import run_closed_loop
     from ghmpc.control.nempc import EconomicMPC, MPCSettings
 
     model, series, x0 = setup
-    ctl = EconomicMPC(model, MPCSettings(horizon=N, dt=DT, rate_limit=1.0))
+    ctl = EconomicMPC(model, MPCSettings(horizon=N, dt=DT, rate_limit=1.0, solver=solver))
     n = 4
     res = run_closed_loop(model, ctl, series, series, n, x0, DT, u0=np.array([0, 250.0, 0, 0]))
     kp = _kpis(model, res, series, n)["solver"]
     assert kp["fallbacks"] == 1 == res.stats["fallbacks"]
-    assert kp["status_counts"].get("Infeasible_Problem_Detected") == 1
+    infeasible = [k for k in kp["status_counts"] if k.startswith("Infeasible_Problem_Detected")]
+    assert len(infeasible) == 1 and kp["status_counts"][infeasible[0]] == 1
     assert kp["converged_share"] == pytest.approx(3 / 4)
     assert res.frame["u_heater"].iloc[0] == 100.0  # held, within the bounds
     assert res.frame["converged"].iloc[1:n].all()
@@ -236,11 +239,13 @@ def test_solver_crashes_in_a_scenario_run_are_reported(tmp_path, monkeypatch):
     real = EconomicMPC._solve
     calls = {"n": 0}
 
-    def flaky(self, args):
+    def flaky(self, args, solver=None):
         calls["n"] += 1
-        if calls["n"] in (3, 4, 5):  # step 2 (warm try + cold retry), then step 3's warm try
+        # the fast path: step 0 is IPOPT's start; step 1 the SQP; step 2 the SQP, IPOPT after
+        # it and IPOPT's cold retry all fail: one fallback
+        if calls["n"] in (3, 4, 5):
             return None, "solver error: Error in Function::call for 'nlp_grad_f' [NaN]", 0, False
-        return real(self, args)
+        return real(self, args, solver)
 
     monkeypatch.setattr(EconomicMPC, "_solve", flaky)
     s = RunSettings(controller="nempc", days=6 * DT / 86400, dt=DT, horizon=N, offline=True)
@@ -446,8 +451,8 @@ def test_an_acceptable_level_solve_is_applied_but_not_counted_converged(setup, m
     real = EconomicMPC._solve
     calls = {"n": 0}
 
-    def acceptable_once(self, args):
-        sol, status, iters, ok = real(self, args)
+    def acceptable_once(self, args, solver=None):
+        sol, status, iters, ok = real(self, args, solver)
         calls["n"] += 1
         return sol, ("Solved_To_Acceptable_Level" if calls["n"] == 2 else status), iters, ok
 
