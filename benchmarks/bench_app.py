@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from ghmpc.app.server import CHROMIUM, CHROMIUM_ARGS, serve_app
+from ghmpc.scenario.spec import ControlSpec
 
 OUT = Path(__file__).parent / "results" / "app.json"
 
@@ -28,7 +29,12 @@ def bench(days: float, dt: float, horizon: int) -> dict[str, object]:
 
     with tempfile.TemporaryDirectory(prefix="ghmpc-bench-app-") as home:
         t_start = time.perf_counter()
-        with serve_app({**os.environ, "HOME": home}, home, stop_timeout=15) as app:
+        # a fresh HOME for the app's sessions, but the compiled MPC code cached as on a
+        # machine that has run ghmpc before (the target is with the code cached)
+        from ghmpc.control.codegen import cache_dir
+
+        env = {**os.environ, "HOME": home, "GHMPC_CACHE_DIR": str(cache_dir().parent)}
+        with serve_app(env, home, stop_timeout=15) as app:
             url = app.url
             server_up_s = time.perf_counter() - t_start
             with sync_playwright() as pw:
@@ -65,7 +71,8 @@ def bench(days: float, dt: float, horizon: int) -> dict[str, object]:
     reported = re.search(r"finished in ([^:]+):", message)
     return {
         "scenario": {"controller": "nempc", "days": days, "dt_s": dt, "horizon": horizon,
-                     "steps": n_steps, "weather": "offline default", "solver": "ipopt",
+                     "steps": n_steps, "weather": "offline default",
+                     "solver": ControlSpec().solver,
                      "transcription": "collocation (the default)"},
         "server_up_s": server_up_s,
         "page_ready_s": page_ready_s,

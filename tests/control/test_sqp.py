@@ -87,12 +87,12 @@ def test_sqp_at_its_iteration_cap_hands_the_step_to_ipopt(setting):
     mpc._solve = spy  # type: ignore[method-assign]
     dec = mpc.decide(1, x0, _forecast(D, 1))
     st = mpc.solver.stats()
-    # IPOPT starts from the SQP's (nearly feasible) iterate, without its multipliers
+    # IPOPT warm-started from the SQP's (nearly feasible) iterate and its multipliers
     (sqp_solver, _, sqp_sol), (ipopt_solver, ipopt_args, _) = calls
-    assert sqp_solver is None and ipopt_solver is mpc._ipopt
+    assert sqp_solver is None and ipopt_solver is mpc._ipopt_handover
     assert st["primal_residual"] <= 1e-3
     np.testing.assert_array_equal(ipopt_args["x0"], sqp_sol["x"])
-    assert "lam_g0" not in ipopt_args
+    np.testing.assert_array_equal(ipopt_args["lam_g0"], sqp_sol["lam_g"])
     assert st["return_status"] == "Maximum_Iterations_Exceeded"
     assert st["dual_residual"] > 1e-6 or st["primal_residual"] > 1e-6
     assert "IPOPT after SQP: Maximum_Iterations_Exceeded" in dec.status

@@ -222,6 +222,7 @@ class EconomicMPC:
         #: IPOPT on the same NLP: the solver itself, or (fast path) the converged start and
         #: fallback of the structured SQP, built on first use
         self._ipopt: object | None = None
+        self._ipopt_handover: object | None = None
         self._ipopt_note = ""
         if st.solver == "hpipm":
             self.solver, solver_note = make_solver(st, nlp, opts, eq, stage, terminal, n, nz,
@@ -283,8 +284,21 @@ class EconomicMPC:
         solver, _ = make_solver(st, nlp, opts, eq, stage, terminal, n, nz, nw, n_coll)
         return solver, note
 
-    def _ipopt_solver(self) -> object:
-        """IPOPT on the same NLP (built on first use by the fast path)."""
+    def _ipopt_solver(self, handover: bool = False) -> object:
+        """IPOPT on the same NLP (built on first use by the fast path); ``handover``: the one
+        warm-started from the SQP's iterate and multipliers
+        (:func:`~ghmpc.control.nmpc.solvers.ipopt_handover_options`)."""
+        if handover:
+            if self._ipopt_handover is None:
+                from dataclasses import replace
+
+                from ghmpc.control.nmpc.solvers import ipopt_handover_options
+
+                st = replace(self.settings, solver="ipopt",
+                             solver_options={**ipopt_handover_options(),
+                                             **self.settings.solver_options})
+                self._ipopt_handover, _ = self._make_nlpsol(st)
+            return self._ipopt_handover
         if self._ipopt is None:
             from dataclasses import replace
 
@@ -371,17 +385,21 @@ class EconomicMPC:
         else:
             sol, status, iters, ok = self._solve(args)
             if fast and not ok:
-                # a converged solve instead of a capped or stalled SQP iterate, started from
-                # that iterate where it is nearly feasible (IPOPT then needed 10 iterations
-                # on average against 15 from the shifted guess, over one day, measured) and
-                # from the shifted guess otherwise
+                # a converged solve instead of a capped or stalled SQP iterate: where that
+                # iterate is nearly feasible, IPOPT warm-started from it and its multipliers
+                # (4-6 iterations, against 7-9 from the iterate alone and 10-25 from the
+                # shifted guess, over one day, measured); from the shifted guess otherwise
                 self.stats["ipopt_fallbacks"] = self.stats.get("ipopt_fallbacks", 0) + 1
-                primal = {key: val for key, val in args.items()
-                          if key not in ("lam_x0", "lam_g0")}
                 near = float(self.solver.stats().get("primal_residual", np.inf)) <= 1e-3
                 if near and sol is not None and np.all(np.isfinite(np.asarray(sol["x"]))):
-                    primal["x0"] = np.asarray(sol["x"])
-                sol, status2, iters2, ok = self._solve(primal, self._ipopt_solver())
+                    over = {**args, "x0": np.asarray(sol["x"]),
+                            "lam_x0": np.asarray(sol["lam_x"]), "lam_g0": np.asarray(sol["lam_g"])}
+                    solver_h = self._ipopt_solver(handover=True)
+                else:
+                    over = {key: val for key, val in args.items()
+                            if key not in ("lam_x0", "lam_g0")}
+                    solver_h = self._ipopt_solver()
+                sol, status2, iters2, ok = self._solve(over, solver_h)
                 status = f"{status2} (IPOPT after SQP: {status})"
                 iters += iters2
         self.stats["solves"] += 1

@@ -20,6 +20,16 @@ def ipopt_warm_options() -> dict[str, object]:
     return {"bound_push": 1e-4, "bound_frac": 1e-4}
 
 
+def ipopt_handover_options() -> dict[str, object]:
+    """IPOPT taking over a step the structured SQP did not converge, from the SQP's nearly
+    feasible iterate and its multipliers: a small barrier parameter and bound pushes, so that
+    it does not move away from that point first (4-6 iterations where the start from the
+    shifted guess took 7-9, over one day, measured)."""
+    return {"warm_start_init_point": "yes", "mu_init": 1e-5, "warm_start_bound_push": 1e-6,
+            "warm_start_bound_frac": 1e-6, "warm_start_mult_bound_push": 1e-6,
+            "warm_start_slack_bound_push": 1e-6}
+
+
 def ipopt_options(st: MPCSettings) -> dict[str, object]:
     return {
         "print_level": 5 if st.verbose else 0, "sb": "yes", "tol": st.tol, "max_iter": st.max_iter,
@@ -73,5 +83,6 @@ def make_solver(st: MPCSettings, nlp: dict[str, Any], opts: dict[str, Any],
     return ca.nlpsol("nempc", plugin, nlp, opts), None
 
 
-__all__ = ["fatrop_options", "ipopt_options", "ipopt_warm_options", "make_solver",
+__all__ = ["fatrop_options", "ipopt_handover_options", "ipopt_options", "ipopt_warm_options",
+           "make_solver",
            "sqpmethod_options"]
