@@ -135,11 +135,23 @@ def test_sqp_converges_back_to_its_solution_quadratically(setting):
         residuals.append(max(r))
         return r
 
+    from dataclasses import replace
+
+    opt = mpc.solver.opt
+    # the Newton steps alone (the QP's own multipliers): faster than linear
+    mpc.solver.opt = replace(opt, estimate_multipliers=False)
     mpc.solver._residuals = record  # type: ignore[method-assign]
     sol = mpc.solver(x0=w, lam_x0=warm["lam_x"], lam_g0=warm["lam_g"], **args)
     assert mpc.solver.stats()["return_status"] == "Solve_Succeeded", residuals
     assert len(residuals) <= 5
-    assert residuals[2] < 1e-2 * residuals[1]  # faster than linear
+    assert residuals[2] < 1e-2 * residuals[1]
+    np.testing.assert_allclose(sol["x"], warm["x"], atol=1e-5)
+    # with the first-order multiplier estimate (the default): no more iterations
+    mpc.solver.opt = opt
+    n_newton = len(residuals) - 1
+    sol = mpc.solver(x0=w, lam_x0=warm["lam_x"], lam_g0=warm["lam_g"], **args)
+    st = mpc.solver.stats()
+    assert st["return_status"] == "Solve_Succeeded" and st["iter_count"] <= n_newton
     np.testing.assert_allclose(sol["x"], warm["x"], atol=1e-5)
 
 
@@ -225,3 +237,46 @@ def test_curvature_shift_convexifies_a_nonconvex_stage():
     held = nz + 0
     assert np.all(Hs[2, held, :held] == 0) and np.all(Hs[2, held, held + 1:] == 0)
     assert Hs[2, held, held] > 0
+
+
+def test_multiplier_estimate_zeroes_stationarity_in_all_but_the_free_controls(setting):
+    """The first-order estimate leaves a stationarity residual only in the free controls: in
+    every state and collocation variable it is exact, and a control at a bound gets the
+    multiplier its gradient asks for when the sign allows."""
+    model, D, x0 = setting
+    mpc = _mpc(model, "hpipm")
+    mpc.reset(x0, np.zeros(4))
+    captured = {}
+    real = mpc._solve
+
+    def grab(args, solver=None):
+        captured.update(args)
+        return real(args, solver)
+
+    mpc._solve = grab  # type: ignore[method-assign]
+    mpc.decide(0, x0, _forecast(D, 0))
+    sqp, warm, lay = mpc.solver, mpc._warm, mpc._layout
+    w = warm["x"].copy()
+    rng = np.random.default_rng(5)
+    for k in range(1, N + 1):
+        w[lay.z(k)] += 1e-4 * rng.uniform(-1, 1, lay.nz)
+    lbx, ubx = np.asarray(captured["lbx"]), np.asarray(captured["ubx"])
+    w = np.clip(w, lbx, ubx)
+    ev = sqp._evaluate(w, np.asarray(captured["p"]))
+    lam_g, lam_x = sqp._multiplier_estimate(ev, warm["lam_g"], warm["lam_x"], w, lbx, ubx)
+    L = lam_g.reshape(N, sqp.ng)
+    stat = sqp._scatter(ev["grad"] + np.einsum("kgy,kg->ky", ev["jac"], L), ev.get("tgrad"))
+    stat += lam_x
+    free_q = np.zeros(sqp.nv, bool)
+    for k in range(N):
+        free_q[lay.w(k).start: lay.w(k).start + sqp.nq] = True
+    free_q[lay.z(0)] = True  # the initial state is a parameter
+    assert np.abs(stat[~free_q]).max() < 1e-9 * max(1.0, np.abs(stat).max())
+    # bound multipliers only at bounds, with the sign that holds the control there
+    held = lam_x != 0
+    at_lower = np.isclose(w, lbx, atol=1e-6)
+    at_upper = np.isclose(w, ubx, atol=1e-6)
+    q = free_q.copy()
+    q[lay.z(0)] = False
+    assert np.all((at_lower | at_upper)[held & q])
+    assert np.all(lam_x[held & q & at_lower] < 0) and np.all(lam_x[held & q & at_upper] > 0)

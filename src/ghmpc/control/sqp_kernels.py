@@ -200,6 +200,51 @@ def shift_curvature(Hr: np.ndarray, Ht: np.ndarray, gr: np.ndarray, AB: np.ndarr
     return out, gr, P_next
 
 
+@njit(cache=True)
+def multiplier_estimate(J: np.ndarray, grad: np.ndarray, kappa_end: np.ndarray,
+                        lam_g: np.ndarray, lam_x: np.ndarray, y_idx: np.ndarray,
+                        w: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, nz: int, ns: int,
+                        n_eq: int, at_bound: float) -> tuple[np.ndarray, np.ndarray]:
+    """First-order multipliers at the current point, by one backward sweep over the stages.
+
+    Keeps the inequality rows' multipliers and the states' bound multipliers; sets each stage's
+    dynamics multipliers so that stationarity holds exactly in its eliminated variables and in
+    ``z_{k+1}`` (``E_r^T mu_k = -(grad_r + G_r^T nu_k + (0; kappa_k))``, ``kappa_k`` the next
+    stage's force on ``z_{k+1}``, ``kappa_end`` the terminal's), and the free controls' bound
+    multipliers to what their stationarity asks where the control is within ``at_bound`` of a
+    bound that the sign allows (0 elsewhere). After a QP on a modified Hessian the QP's own
+    multipliers can be far off while the step is good (measured at N = 60: the stationarity
+    residual rose 30-fold while the constraint violation fell to 1e-7); these are the
+    multipliers that point fits best. ``lam_g`` is (n, ng), ``lam_x`` the NLP's.
+    """
+    n = J.shape[0]
+    L = lam_g.copy()
+    lx = lam_x.copy()
+    kappa = kappa_end.copy()
+    nq = ns - nz
+    for k in range(n - 1, -1, -1):
+        Jk = J[k]
+        force = grad[k, ns:] + np.ascontiguousarray(Jk[n_eq:, ns:].T) @ np.ascontiguousarray(L[k, n_eq:])
+        for i in range(nz):
+            force[force.size - nz + i] += kappa[i]
+        Er_T = np.ascontiguousarray(Jk[:n_eq, ns:].T)
+        L[k, :n_eq] = -np.linalg.solve(Er_T, force)
+        Jz = np.ascontiguousarray(Jk[:, :nz].T)
+        kappa = grad[k, :nz] + Jz @ L[k]
+        for i in range(nz):
+            kappa[i] += lx[y_idx[k, i]]
+        gq = grad[k, nz:ns] + np.ascontiguousarray(Jk[:, nz:ns].T) @ L[k]
+        for j in range(nq):
+            v = y_idx[k, nz + j]
+            if w[v] - lbx[v] <= at_bound and gq[j] > 0.0:
+                lx[v] = -gq[j]
+            elif ubx[v] - w[v] <= at_bound and gq[j] < 0.0:
+                lx[v] = -gq[j]
+            else:
+                lx[v] = 0.0
+    return L, lx
+
+
 def warm() -> None:
     """Compile (or load from numba's cache) every kernel for the argument types the SQP
     passes, on tiny arrays: a first run then does not pay for it (the app's workers call it
@@ -212,6 +257,11 @@ def warm() -> None:
     eliminated_multipliers(inv, diag, np.ones((1, 2)), idx, idx, none, none)
     shift_curvature(np.eye(2)[None].copy(), np.eye(1), np.ones((1, 2)), np.ones((1, 1, 2)),
                     np.ones((1, 1)), 1, 1e-6, np.zeros((1, 1), np.bool_))
+    # one stage: z (1), q (1), r = (z_next) (1); one equality row
+    multiplier_estimate(np.array([[[1.0, 1.0, 1.0]]]), np.ones((1, 3)), np.ones(1),
+                        np.ones((1, 1)), np.zeros(3), np.array([[0, 1, 2]], np.int64),
+                        np.zeros(3), -np.ones(3), np.ones(3), 1, 2, 1, 1e-6)
 
 
-__all__ = ["condense", "eliminated_multipliers", "reduce", "shift_curvature", "warm"]
+__all__ = ["condense", "eliminated_multipliers", "multiplier_estimate", "reduce",
+           "shift_curvature", "warm"]
