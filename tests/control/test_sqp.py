@@ -104,16 +104,7 @@ def test_sqp_converges_back_to_its_solution_quadratically(setting):
     """The SQP's residuals are the NLP's: its own solution passes the check with no step, and
     from a perturbed copy it returns to it with steps that converge faster than linearly."""
     model, D, x0 = setting
-    mpc = _mpc(model, "hpipm")
-    mpc.reset(x0, np.zeros(4))
-    captured = {}
-    real = mpc._solve
-
-    def grab(args, solver=None):
-        captured.update(args)
-        return real(args, solver)
-
-    mpc._solve = grab  # type: ignore[method-assign]
+    mpc, captured = _capturing(model)
     mpc.decide(0, x0, _forecast(D, 0))  # IPOPT
     dec = mpc.decide(1, x0, _forecast(D, 1))  # the SQP
     assert dec.status == "Solve_Succeeded"
@@ -153,6 +144,21 @@ def test_sqp_converges_back_to_its_solution_quadratically(setting):
     st = mpc.solver.stats()
     assert st["return_status"] == "Solve_Succeeded" and st["iter_count"] <= n_newton
     np.testing.assert_allclose(sol["x"], warm["x"], atol=1e-5)
+
+
+def _capturing(model):
+    """A fast-path controller that keeps the arguments of its last solve."""
+    mpc = _mpc(model, "hpipm")
+    mpc.reset(np.zeros(11), np.zeros(4))
+    captured: dict = {}
+    real = mpc._solve
+
+    def grab(args, solver=None):
+        captured.update(args)
+        return real(args, solver)
+
+    mpc._solve = grab  # type: ignore[method-assign]
+    return mpc, captured
 
 
 def _random_ocp(rng, n, nz, nq, negative=False):
@@ -244,16 +250,7 @@ def test_multiplier_estimate_zeroes_stationarity_in_all_but_the_free_controls(se
     every state and collocation variable it is exact, and a control at a bound gets the
     multiplier its gradient asks for when the sign allows."""
     model, D, x0 = setting
-    mpc = _mpc(model, "hpipm")
-    mpc.reset(x0, np.zeros(4))
-    captured = {}
-    real = mpc._solve
-
-    def grab(args, solver=None):
-        captured.update(args)
-        return real(args, solver)
-
-    mpc._solve = grab  # type: ignore[method-assign]
+    mpc, captured = _capturing(model)
     mpc.decide(0, x0, _forecast(D, 0))
     sqp, warm, lay = mpc.solver, mpc._warm, mpc._layout
     w = warm["x"].copy()
