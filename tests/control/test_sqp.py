@@ -277,3 +277,30 @@ def test_multiplier_estimate_zeroes_stationarity_in_all_but_the_free_controls(se
     q[lay.z(0)] = False
     assert np.all((at_lower | at_upper)[held & q])
     assert np.all(lam_x[held & q & at_lower] < 0) and np.all(lam_x[held & q & at_upper] > 0)
+
+
+def test_a_failed_warm_hand_over_tries_ipopt_from_the_shifted_guess(setting):
+    """When the IPOPT warm-started from the SQP's iterate fails, IPOPT from the shifted guess
+    solves the step before any cold retry or fallback."""
+    from dataclasses import replace
+
+    model, D, x0 = setting
+    mpc = _mpc(model, "hpipm")
+    mpc.reset(x0, np.zeros(4))
+    mpc.decide(0, x0, _forecast(D, 0))
+    mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)  # the SQP hands the step over
+    real = mpc._solve
+    used = []
+
+    def fail_warm(args, solver=None):
+        used.append(solver)
+        if solver is not None and solver is mpc._ipopt_handover:
+            return None, "Restoration_Failed", 3, False
+        return real(args, solver)
+
+    mpc._solve = fail_warm  # type: ignore[method-assign]
+    dec = mpc.decide(1, x0, _forecast(D, 1))
+    assert used[1] is mpc._ipopt_handover and used[2] is mpc._ipopt and len(used) == 3
+    assert dec.converged and not dec.fallback
+    assert "IPOPT after SQP: Maximum_Iterations_Exceeded" in dec.status
+    assert mpc.stats.get("retries", 0) == 0

@@ -400,6 +400,14 @@ class EconomicMPC:
                             if key not in ("lam_x0", "lam_g0")}
                     solver_h = self._ipopt_solver()
                 sol, status2, iters2, ok = self._solve(over, solver_h)
+                if not ok and solver_h is not self._ipopt:
+                    # the warm-started IPOPT failed: the plain one from the shifted guess
+                    # before the cold retry
+                    plain = {key: val for key, val in args.items()
+                             if key not in ("lam_x0", "lam_g0")}
+                    sol, status3, iters3, ok = self._solve(plain, self._ipopt_solver())
+                    status2 = status3 if ok else f"{status2}; from the shifted guess: {status3}"
+                    iters2 += iters3
                 status = f"{status2} (IPOPT after SQP: {status})"
                 iters += iters2
         self.stats["solves"] += 1
