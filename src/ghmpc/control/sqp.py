@@ -96,8 +96,8 @@ class SQPOptions:
     #: 1e-9 inside their bounds
     active_tol: float = 1e-6
     active_lam: float = 1e-8
-    #: from the third iteration on, a residual that falls by less than this factor ends the
-    #: solve as ``Stalled`` (the fast path then hands the step to IPOPT)
+    #: from the first Newton step on, residuals that fall by less than this factor (after the
+    #: shorter steps) end the solve as ``Stalled`` (the fast path then hands the step to IPOPT)
     stall_ratio: float = 0.3
     #: replace the QP's multipliers by the first-order estimate at the new point when that
     #: fits the stationarity better (measured: 1-2 iterations a step instead of 2-3, and a
@@ -105,8 +105,6 @@ class SQPOptions:
     estimate_multipliers: bool = True
     #: shorter steps (1/2, 1/4 of the last) tried per solve before it ends as stalled
     max_backtracks: int = 8
-    #: the convexification the solve goes on with when ``riccati`` stalls (``none``: stop)
-    stall_fallback: str = "none"
 
 
 class StructuredSQP:
@@ -159,7 +157,6 @@ class StructuredSQP:
         # stops there
         funcs = [ca.Function("ghmpc_sqp_stage", [y, d, pr, ci], [g, jac, cost, grad]),
                  ca.Function("ghmpc_sqp_hess", [y, d, pr, ci, lam], [hess])]
-        self.has_terminal = terminal is not None
         if terminal is not None:
             zt, dt_ = ca.SX.sym("zt", nz), ca.SX.sym("dt", n_d)
             t = terminal(zt, dt_)
@@ -280,6 +277,21 @@ class StructuredSQP:
             self._y_idx, w, lbx, ubx, nz, self.ns, self.n_eq, self.opt.active_tol)
         return L.ravel(), lx
 
+    def _better_multipliers(self, w: np.ndarray, ev: dict[str, Any], lam_g: np.ndarray,
+                            lam_x: np.ndarray, du: float, lbx: np.ndarray, ubx: np.ndarray,
+                            lbg: np.ndarray, ubg: np.ndarray,
+                            ) -> tuple[np.ndarray, np.ndarray, float, bool]:
+        """The multipliers and stationarity residual ``du`` at ``w``: the given ones, or the
+        first-order estimate where that fits better (after a QP on a modified Hessian its
+        multipliers may fit the new point badly), and whether the estimate was taken."""
+        if du <= self.opt.tol_du or not self.opt.estimate_multipliers:
+            return lam_g, lam_x, du, False
+        lg_e, lx_e = self._multiplier_estimate(ev, lam_g, lam_x, w, lbx, ubx)
+        _, du_e = self._residuals(w, ev, lg_e, lx_e, lbx, ubx, lbg, ubg)
+        if du_e < du:
+            return lg_e, lx_e, du_e, True
+        return lam_g, lam_x, du, False
+
     def _residuals(self, w: np.ndarray, ev: dict[str, Any], lam_g: np.ndarray, lam_x: np.ndarray,
                    lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray, ubg: np.ndarray,
                    ) -> tuple[float, float]:
@@ -308,9 +320,7 @@ class StructuredSQP:
         # a warm start from the previous plan may violate the new bounds by a hair
         w = np.clip(w, lbx, ubx)
         status, it, t_qp, t_eval, qp_iters = "Maximum_Iterations_Exceeded", 0, 0.0, 0.0, 0
-        mode, since = opt.convexify, 0
-        self._switched = False
-        backtracks, last, n_estimated = 0, None, 0
+        since, backtracks, last, n_estimated = 0, 0, None, 0
         ev = None
         pr = du = np.inf
         for it in range(opt.max_iter + 1):
@@ -322,14 +332,10 @@ class StructuredSQP:
                 break
             pr_prev, du_prev = pr, du
             pr, du = self._residuals(w, ev, lam_g, lam_x, lbx, ubx, lbg, ubg)
-            if it >= 1 and du > opt.tol_du and opt.estimate_multipliers:
-                # the QP's multipliers may fit the new point badly (a modified Hessian): the
-                # first-order estimate at the point, where it fits better
-                lg_e, lx_e = self._multiplier_estimate(ev, lam_g, lam_x, w, lbx, ubx)
-                pr_e, du_e = self._residuals(w, ev, lg_e, lx_e, lbx, ubx, lbg, ubg)
-                if du_e < du:
-                    lam_g, lam_x, du = lg_e, lx_e, du_e
-                    n_estimated += 1
+            if it >= 1:
+                lam_g, lam_x, du, better = self._better_multipliers(w, ev, lam_g, lam_x, du, lbx,
+                                                                    ubx, lbg, ubg)
+                n_estimated += better
             if pr <= opt.tol_pr and du <= opt.tol_du:
                 status = "Solve_Succeeded"
                 break
@@ -337,7 +343,7 @@ class StructuredSQP:
                 break
             # a Newton step from the shifted plan cuts the residuals by 100x or more (measured);
             # less, from the first step on, is a step outside Newton's region
-            stalled = it >= since + (1 if mode == "riccati" else 2) and \
+            stalled = it >= since + 1 and \
                 max(pr / max(pr_prev, opt.tol_pr), du / max(du_prev, opt.tol_du)) > opt.stall_ratio
             if stalled and backtracks < opt.max_backtracks and last is not None:
                 # a shorter step along the last one, if it lowers the residuals enough
@@ -351,25 +357,17 @@ class StructuredSQP:
                     if not np.all(np.isfinite(ev_a["g"])):
                         continue
                     pr_a, du_a = self._residuals(w_a, ev_a, lg_a, lx_a, lbx, ubx, lbg, ubg)
-                    if du_a > opt.tol_du and opt.estimate_multipliers:
-                        lg_e, lx_e = self._multiplier_estimate(ev_a, lg_a, lx_a, w_a, lbx, ubx)
-                        _, du_e = self._residuals(w_a, ev_a, lg_e, lx_e, lbx, ubx, lbg, ubg)
-                        if du_e < du_a:
-                            lg_a, lx_a, du_a = lg_e, lx_e, du_e
+                    lg_a, lx_a, du_a, _ = self._better_multipliers(w_a, ev_a, lg_a, lx_a, du_a,
+                                                                   lbx, ubx, lbg, ubg)
                     if max(pr_a / opt.tol_pr, du_a / opt.tol_du) <= (1 - 0.1 * alpha) * r_prev:
                         w, lam_g, lam_x, ev, pr, du = w_a, lg_a, lx_a, ev_a, pr_a, du_a
                         stalled, since = False, it
                         break
             if stalled:
-                # no longer converging fast: a Newton step on a modified Hessian (measured:
-                # a negative reduced curvature in a free control, 3 % of the steps)
-                if mode == "riccati" and opt.stall_fallback != "none":
-                    # the stage-wise clip converges more slowly but does not stall (measured)
-                    mode, since = opt.stall_fallback, it
-                    self._switched = True
-                else:  # the caller hands the step to a globalised solver
-                    status = "Stalled"
-                    break
+                # no longer converging fast (a Newton step on a modified Hessian, or from a
+                # guess outside Newton's region): the caller hands the step to IPOPT
+                status = "Stalled"
+                break
             te = time.perf_counter()
             ev["hess"] = self._hessian(ev, lam_g)
             t_eval += time.perf_counter() - te
@@ -377,7 +375,7 @@ class StructuredSQP:
                 status = "Invalid_Number_Detected"
                 break
             tq = time.perf_counter()
-            step = self._qp_step(w, ev, lbx, ubx, lbg, ubg, lam_x, mode)
+            step = self._qp_step(w, ev, lbx, ubx, lbg, ubg, lam_x)
             t_qp += time.perf_counter() - tq
             if step is None:
                 status = "Search_Direction_Failed"
@@ -394,15 +392,13 @@ class StructuredSQP:
             "t_wall_nlp_stage": t_eval, "t_wall_qp": t_qp,
             # iterations whose multipliers were the first-order estimate, not the QP's
             "multipliers_estimated": n_estimated,
-            # the solve went on with the stage-wise clip after the curvature shift stalled
-            "convexify_switched": self._switched,
         }
         f = self._objective(ev) if ev is not None else np.nan
         g = ev["g"] if ev is not None else np.full(self.n * self.ng, np.nan)
         return {"x": w, "f": f, "g": g, "lam_g": lam_g, "lam_x": lam_x}
 
     def _qp_step(self, w: np.ndarray, ev: dict[str, Any], lbx: np.ndarray, ubx: np.ndarray,
-                 lbg: np.ndarray, ubg: np.ndarray, lam_x: np.ndarray, mode: str,
+                 lbg: np.ndarray, ubg: np.ndarray, lam_x: np.ndarray,
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int] | None:
         n, nz, ns, ny, ng, n_eq = self.n, self.nz, self.ns, self.ny, self.ng, self.n_eq
         J, gv, H = ev["jac"], ev["g"].reshape(n, ng), ev["hess"]  # H: symmetric blocks
@@ -423,6 +419,7 @@ class StructuredSQP:
         else:
             Ht, g_t = np.zeros((nz, nz)), np.zeros(nz)
         shift = None
+        mode = self.opt.convexify
         if mode == "riccati":
             # free controls held at a bound by their multiplier: the recursion treats them as
             # fixed (their curvature does not matter while they stay there)

@@ -223,7 +223,6 @@ class EconomicMPC:
         #: fallback of the structured SQP, built on first use
         self._ipopt: object | None = None
         self._ipopt_handover: object | None = None
-        self._ipopt_note = ""
         if st.solver == "hpipm":
             self.solver, solver_note = make_solver(st, nlp, opts, eq, stage, terminal, n, nz,
                                                    nw, n_coll)
@@ -303,7 +302,6 @@ class EconomicMPC:
             from dataclasses import replace
 
             self._ipopt, note = self._make_nlpsol(replace(self.settings, solver="ipopt"))
-            self._ipopt_note = note
             self.derivatives += f"; IPOPT start and fallback: {note}"
         return self._ipopt
 
@@ -385,30 +383,7 @@ class EconomicMPC:
         else:
             sol, status, iters, ok = self._solve(args)
             if fast and not ok:
-                # a converged solve instead of a capped or stalled SQP iterate: where that
-                # iterate is nearly feasible, IPOPT warm-started from it and its multipliers
-                # (4-6 iterations, against 7-9 from the iterate alone and 10-25 from the
-                # shifted guess, over one day, measured); from the shifted guess otherwise
-                self.stats["ipopt_fallbacks"] = self.stats.get("ipopt_fallbacks", 0) + 1
-                near = float(self.solver.stats().get("primal_residual", np.inf)) <= 1e-3
-                if near and sol is not None and np.all(np.isfinite(np.asarray(sol["x"]))):
-                    over = {**args, "x0": np.asarray(sol["x"]),
-                            "lam_x0": np.asarray(sol["lam_x"]), "lam_g0": np.asarray(sol["lam_g"])}
-                    solver_h = self._ipopt_solver(handover=True)
-                else:
-                    over = {key: val for key, val in args.items()
-                            if key not in ("lam_x0", "lam_g0")}
-                    solver_h = self._ipopt_solver()
-                sol, status2, iters2, ok = self._solve(over, solver_h)
-                if not ok and solver_h is not self._ipopt:
-                    # the warm-started IPOPT failed: the plain one from the shifted guess
-                    # before the cold retry
-                    plain = {key: val for key, val in args.items()
-                             if key not in ("lam_x0", "lam_g0")}
-                    sol, status3, iters3, ok = self._solve(plain, self._ipopt_solver())
-                    status2 = status3 if ok else f"{status2}; from the shifted guess: {status3}"
-                    iters2 += iters3
-                status = f"{status2} (IPOPT after SQP: {status})"
+                sol, status, iters2, ok = self._hand_over(args, sol, status)
                 iters += iters2
         self.stats["solves"] += 1
         suboptimal = not ok and self._feasible_at_cap(sol, status, args)
@@ -423,8 +398,7 @@ class EconomicMPC:
             # a warm start can trap the interior point at a tiny barrier parameter:
             # one retry from the cold initial guess before giving up
             self.stats["retries"] = self.stats.get("retries", 0) + 1
-            cold = {key: val for key, val in args.items() if key not in ("lam_x0", "lam_g0")}
-            cold["x0"] = self._initial_guess(z0, D)
+            cold = {**_primal(args), "x0": self._initial_guess(z0, D)}
             sol, status2, iters2, ok = self._solve(cold, self._ipopt_solver() if fast else None)
             status = status2 if ok else f"{status}; cold retry: {status2}"
             iters += iters2
@@ -448,6 +422,26 @@ class EconomicMPC:
                                                float(forecast.carbon_intensity[0]))}
         return Decision(u=u, status=status, converged=converged, solve_time_s=wall, cpu_time_s=cpu,
                         iterations=iters, info=info)
+
+    def _hand_over(self, args: dict[str, object], sol: dict | None, status: str
+                   ) -> tuple[dict | None, str, int, bool]:
+        """IPOPT's solve of a step the structured SQP did not converge (instead of applying a
+        capped or stalled iterate): where that iterate is nearly feasible, IPOPT warm-started
+        from it and its multipliers (4-6 iterations where a start from the shifted guess took
+        10-25, over one day, measured with a probe); from the shifted guess otherwise, or when
+        the warm start fails."""
+        self.stats["ipopt_fallbacks"] = self.stats.get("ipopt_fallbacks", 0) + 1
+        near = float(self.solver.stats().get("primal_residual", np.inf)) <= 1e-3
+        iters = 0
+        if near and sol is not None and np.all(np.isfinite(np.asarray(sol["x"]))):
+            warm = {**args, "x0": np.asarray(sol["x"]), "lam_x0": np.asarray(sol["lam_x"]),
+                    "lam_g0": np.asarray(sol["lam_g"])}
+            sol, how, iters, ok = self._solve(warm, self._ipopt_solver(handover=True))
+            if ok:
+                return sol, f"{how} (IPOPT after SQP: {status})", iters, ok
+            status = f"{status}; warm IPOPT: {how}"
+        sol, how, iters2, ok = self._solve(_primal(args), self._ipopt_solver())
+        return sol, f"{how} (IPOPT after SQP: {status})", iters + iters2, ok
 
     def planned_states(self) -> np.ndarray | None:
         """The physical states ``x_0 … x_N`` of the last applied plan, (N + 1, 11), or None
@@ -581,6 +575,12 @@ class EconomicMPC:
                           for k in ("x", "lam_x", "lam_g")}
         else:
             self._warm = None
+
+
+def _primal(args: dict[str, object]) -> dict[str, object]:
+    """A solve's arguments without the multipliers (IPOPT is warm-started with the primal
+    guess only, :func:`~ghmpc.control.nmpc.solvers.ipopt_warm_options`)."""
+    return {key: val for key, val in args.items() if key not in ("lam_x0", "lam_g0")}
 
 
 __all__ = ["EconomicMPC"]
