@@ -65,6 +65,7 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
     mpc.reset(x, np.zeros(4))
     load_start = os.getloadavg()[0]
     solve, cpu, iters, conv, evals, plant, status = [], [], [], [], [], [], []
+    qp_ms, qp_iters, handovers = [], [], []  # the fast path: per SQP iteration, hand-overs
     t_run = time.perf_counter()
     for k in range(steps):
         fc = Forecast(D[k: k + n_h + 1], np.full(n_h + 1, 0.0612), np.full(n_h + 1, 200.0))
@@ -76,6 +77,12 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
         iters.append(dec.iterations)
         conv.append(dec.converged)
         status.append(dec.status)
+        if dec.status == "Solve_Succeeded" and "t_wall_qp" in st and st["iter_count"]:
+            qp_ms.append(1e3 * st["t_wall_qp"] / st["iter_count"])
+            qp_iters.append(st["qp_iterations"] / st["iter_count"])
+        elif "IPOPT after SQP" in dec.status:
+            handovers.append({"step": k, "ms": 1e3 * dec.solve_time_s,
+                              "iterations": dec.iterations, "status": dec.status})
         t_p = time.perf_counter()
         x = sim.step(x, dec.u, D[k])
         plant.append(time.perf_counter() - t_p)
@@ -102,6 +109,13 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
         "ipopt_starts": int(mpc.stats.get("ipopt_starts", 0)),
         "ipopt_fallbacks": int(mpc.stats.get("ipopt_fallbacks", 0)),
         "statuses": dict(Counter(status)),
+        # steps by iterations (the SQP's own steps, or IPOPT's per solve)
+        "iterations_histogram": {str(k): v for k, v in sorted(Counter(iters).items())},
+        # the fast path's QP per SQP iteration (condensing, convexification, HPIPM, expansion)
+        # and HPIPM's interior-point iterations per QP, medians over its own steps
+        "qp_ms_per_sqp_iteration": float(np.median(qp_ms)) if qp_ms else None,
+        "hpipm_iterations_per_qp": float(np.median(qp_iters)) if qp_iters else None,
+        "handovers": handovers,
         # without the first step (the cold start: IPOPT from the rolled-out guess)
         "solve_ms_after_first_step": {
             "median": 1e3 * float(np.median(solve_a[1:])),
