@@ -57,9 +57,11 @@ def test_sqp_plans_what_ipopt_plans(setting, transcription):
         np.testing.assert_allclose(a.u, b.u, atol=0.05)  # %
         # the same optimum of two forms of one problem (the SQP's state carries the previous
         # input; IPOPT's move penalty couples the stages' inputs): equal within tolerances
-        # (IPOPT's start at 1e-6 is an interior iterate up to 1e-4 above the optimum)
+        # (IPOPT's start at 1e-6 is an interior iterate up to 1e-4 above the optimum; later,
+        # an SQP iterate within 1e-6 of stationarity is within about 1e-6 EUR of it)
         assert a.info["objective"] == pytest.approx(b.info["objective"],
-                                                    rel=1e-3 if k == 0 else 1e-5)
+                                                    rel=1e-3 if k == 0 else 1e-5,
+                                                    abs=0.0 if k == 0 else 1e-6)
         np.testing.assert_allclose(sqp.planned_states(), ipopt.planned_states(), rtol=1e-5,
                                    atol=1e-4)
         x = sim.step(x, b.u, D[k])
@@ -304,3 +306,62 @@ def test_a_failed_warm_hand_over_tries_ipopt_from_the_shifted_guess(setting):
     assert dec.converged and not dec.fallback
     assert "IPOPT after SQP: Maximum_Iterations_Exceeded" in dec.status
     assert mpc.stats.get("retries", 0) == 0
+
+
+def test_feasibility_sweep_solves_the_linearised_dynamics_stage_by_stage():
+    """The dynamics-only Newton step: with the controls held, every stage's linearised rows
+    ``E_z dz_k + E_r dr_k + e_k`` vanish along the chain ``dz_0 = 0``, ``dz_{k+1}`` = the end
+    of ``dr_k``, including a row whose single entry is divided out."""
+    rng = np.random.default_rng(3)
+    n, nz, nq, n_alg = 5, 3, 2, 4
+    ns, n_eq = nz + nq, n_alg + nz
+    E = rng.normal(size=(n, n_eq, ns + n_eq))
+    E[:, :, ns:] += 4 * np.eye(n_eq)  # well conditioned E_r
+    # the last row: one entry in E_r, in a column no other row has (a previous-input row)
+    E[:, -1, ns:] = 0.0
+    E[:, :, -1] = 0.0
+    E[:, -1, -1] = 2.0
+    e = rng.normal(size=(n, n_eq))
+    core = np.arange(n_eq - 1)
+    dr = sqp_kernels.feasibility_sweep(E, e, nz, ns, core, core, np.array([n_eq - 1]),
+                                       np.array([n_eq - 1]))
+    dz = np.zeros(nz)
+    for k in range(n):
+        rows = E[k, :, :nz] @ dz + E[k, :, ns:] @ dr[k] + e[k]
+        np.testing.assert_allclose(rows, 0.0, atol=1e-12)
+        dz = dr[k, -nz:]
+    # the controls' columns play no part
+    E2 = E.copy()
+    E2[:, :, nz:ns] = 9.0
+    np.testing.assert_allclose(
+        sqp_kernels.feasibility_sweep(E2, e, nz, ns, core, core, np.array([n_eq - 1]),
+                                      np.array([n_eq - 1])), dr)
+
+
+@pytest.mark.parametrize("transcription", ["collocation", "multiple_shooting"])
+def test_shifted_warm_start_keeps_the_dynamics_on_its_new_last_interval(setting, transcription):
+    """The warm start's new last interval (the previous plan's end, the last input held)
+    satisfies the transcription's rows and the soft limits; repeating the previous last
+    interval, as a plain shift does, leaves a gap there."""
+    model, D, x0 = setting
+    mpc = _mpc(model, "hpipm", transcription)
+    mpc.reset(x0, np.zeros(4))
+    assert mpc.decide(0, x0, _forecast(D, 0)).converged
+    lay, stage = mpc._layout, mpc._nlp_parts[4]
+    step = lay.nz + lay.nw_stage
+    shifted = mpc._shift(mpc._warm["x"], step, 0)
+    D1 = _forecast(D, 1).disturbances
+
+    def last_rows(w):
+        g = np.array(stage(w[lay.z(N - 1)], w[lay.w(N - 1)], w[lay.z(N)], D1[N - 1], 0.0,
+                           0.0)[0]).ravel()
+        return g[: mpc._row_limits], g[mpc._row_limits:]
+
+    eq_plain, _ = last_rows(shifted)
+    eq, soft = last_rows(mpc._fill_tail(shifted.copy(), D1))
+    assert np.max(np.abs(eq)) <= 1e-8 < np.max(np.abs(eq_plain))
+    assert np.all(soft <= 1e-9)
+    # the soft limits' slacks are the SQP's elastic controls (one row each, no other row)
+    rows, cols = mpc.solver._elastic
+    assert rows.tolist() == list(range(lay.n_s))
+    assert cols.tolist() == [lay.nz + j for j in range(lay.slacks.start, lay.slacks.stop)]

@@ -105,6 +105,10 @@ class SQPOptions:
     estimate_multipliers: bool = True
     #: shorter steps (1/2, 1/4 of the last) tried per solve before it ends as stalled
     max_backtracks: int = 8
+    #: an iterate that meets ``tol_du`` with a constraint violation up to ``sweep_max_pr``
+    #: tries one Newton step on the dynamics alone before the next QP
+    feasibility_sweep: bool = True
+    sweep_max_pr: float = 1e-3
 
 
 class StructuredSQP:
@@ -151,6 +155,7 @@ class StructuredSQP:
         if n_eq and ca.sprank(dep) < n_eq:
             raise ValueError("the dynamics rows do not define the dependent variables")
         self._blocks = _unit_rows(dep, n_eq)
+        self._elastic = _elastic_columns(jac_sp.sparsity(), n_eq, nz, ns)
         grad = ca.densify(ca.gradient(cost, y))
         hess = ca.densify(ca.hessian(cost + ca.dot(lam, g), y)[0])
         # two functions: the residual check needs no Hessian, and a converged warm start
@@ -320,7 +325,7 @@ class StructuredSQP:
         # a warm start from the previous plan may violate the new bounds by a hair
         w = np.clip(w, lbx, ubx)
         status, it, t_qp, t_eval, qp_iters = "Maximum_Iterations_Exceeded", 0, 0.0, 0.0, 0
-        since, backtracks, last, n_estimated = 0, 0, None, 0
+        since, backtracks, last, n_estimated, n_sweeps = 0, 0, None, 0, 0
         ev = None
         pr = du = np.inf
         for it in range(opt.max_iter + 1):
@@ -339,6 +344,17 @@ class StructuredSQP:
             if pr <= opt.tol_pr and du <= opt.tol_du:
                 status = "Solve_Succeeded"
                 break
+            if opt.feasibility_sweep and it >= 1 and du <= opt.tol_du and pr <= opt.sweep_max_pr:
+                # stationary but not yet feasible enough: the dynamics' own Newton step (no
+                # QP) usually finishes the solve
+                n_sweeps += 1
+                te = time.perf_counter()
+                done = self._try_sweep(w, ev, p, lam_g, lam_x, lbx, ubx, lbg, ubg)
+                t_eval += time.perf_counter() - te
+                if done is not None:
+                    w, ev, lam_g, lam_x, pr, du = done
+                    status = "Solve_Succeeded"
+                    break
             if it == opt.max_iter:
                 break
             # a Newton step from the shifted plan cuts the residuals by 100x or more (measured);
@@ -392,10 +408,58 @@ class StructuredSQP:
             "t_wall_nlp_stage": t_eval, "t_wall_qp": t_qp,
             # iterations whose multipliers were the first-order estimate, not the QP's
             "multipliers_estimated": n_estimated,
+            # dynamics-only Newton steps tried (each one evaluation, no QP)
+            "feasibility_sweeps": n_sweeps,
         }
         f = self._objective(ev) if ev is not None else np.nan
         g = ev["g"] if ev is not None else np.full(self.n * self.ng, np.nan)
         return {"x": w, "f": f, "g": g, "lam_g": lam_g, "lam_x": lam_x}
+
+    def _try_sweep(self, w: np.ndarray, ev: dict[str, Any], p: np.ndarray, lam_g: np.ndarray,
+                   lam_x: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
+                   ubg: np.ndarray) -> tuple[Any, ...] | None:
+        """The point after :func:`~ghmpc.control.sqp_kernels.feasibility_sweep` (states and
+        dependent variables moved, free controls held) with its multipliers and residuals, if
+        it meets both tolerances; None otherwise (the iterate is kept)."""
+        n, ng, n_eq = self.n, self.ng, self.n_eq
+        E = np.ascontiguousarray(ev["jac"][:, :n_eq, :])
+        e = np.ascontiguousarray(ev["g"].reshape(n, ng)[:, :n_eq])
+        try:
+            dr = kernels.feasibility_sweep(E, e, self.nz, self.ns, *self._blocks)
+        except Exception:  # a singular E_r (numba raises LinAlgError or ValueError)
+            return None
+        if not np.all(np.isfinite(dr)):
+            return None
+        w_s = w.copy()
+        w_s[self._y_idx[:, self.ns:].ravel()] += dr.ravel()
+        w_s = np.clip(w_s, lbx, ubx)
+        ev_s = self._evaluate(w_s, p)
+        if not (np.all(np.isfinite(ev_s["g"])) and np.all(np.isfinite(ev_s["grad"]))):
+            return None
+        rows, cols = self._elastic
+        if rows.size:
+            # an inequality row with its own elastic control (a soft limit's slack) that the
+            # moved states now violate: that control takes up the violation (the row is linear
+            # in it), as it would in the QP's step
+            g = ev_s["g"].reshape(n, ng)[:, n_eq + rows]
+            lo = lbg.reshape(n, ng)[:, n_eq + rows]
+            hi = ubg.reshape(n, ng)[:, n_eq + rows]
+            a = ev_s["jac"][:, n_eq + rows, cols]
+            viol = np.where(g > hi, hi - g, np.where(g < lo, lo - g, 0.0))
+            if np.any(viol != 0.0):
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    shift = np.where((viol != 0.0) & (a != 0.0), viol / a, 0.0)
+                idx = self._y_idx[:, cols]
+                w_s[idx] = np.clip(w_s[idx] + shift, lbx[idx], ubx[idx])
+                ev_s = self._evaluate(w_s, p)
+                if not (np.all(np.isfinite(ev_s["g"])) and np.all(np.isfinite(ev_s["grad"]))):
+                    return None
+        pr_s, du_s = self._residuals(w_s, ev_s, lam_g, lam_x, lbx, ubx, lbg, ubg)
+        lg, lx, du_s, _ = self._better_multipliers(w_s, ev_s, lam_g, lam_x, du_s, lbx, ubx,
+                                                   lbg, ubg)
+        if pr_s <= self.opt.tol_pr and du_s <= self.opt.tol_du:
+            return w_s, ev_s, lg, lx, pr_s, du_s
+        return None
 
     def _qp_step(self, w: np.ndarray, ev: dict[str, Any], lbx: np.ndarray, ubx: np.ndarray,
                  lbg: np.ndarray, ubg: np.ndarray, lam_x: np.ndarray,
@@ -535,6 +599,21 @@ def _unit_rows(sp: ca.Sparsity, n_eq: int
     core_r = np.setdiff1d(np.arange(n_eq), unit_r)
     core_c = np.setdiff1d(np.arange(n_eq), unit_c)
     return core_r, core_c, unit_r, unit_c
+
+
+def _elastic_columns(jac_sp: ca.Sparsity, n_eq: int, nz: int, ns: int
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Inequality rows (counted from the first inequality) paired with a free control that
+    enters no other row of the stage (a soft limit's slack), and those controls' positions in
+    ``y_k``."""
+    rows, cols = (np.array(v, np.int64) for v in jac_sp.get_triplet())
+    pairs = []
+    for c in range(nz, ns):
+        r = rows[cols == c]
+        if r.size == 1 and r[0] >= n_eq:
+            pairs.append((int(r[0]) - n_eq, c))
+    pairs.sort()
+    return (np.array([r for r, _ in pairs], np.int64), np.array([c for _, c in pairs], np.int64))
 
 
 def _convexify(H: np.ndarray, min_eig: float, how: str) -> np.ndarray:

@@ -58,6 +58,41 @@ def condense(E: np.ndarray, e: np.ndarray, ns: int, core_r: np.ndarray, core_c: 
 
 
 @njit(cache=True)
+def feasibility_sweep(E: np.ndarray, e: np.ndarray, nz: int, ns: int, core_r: np.ndarray,
+                      core_c: np.ndarray, unit_r: np.ndarray, unit_c: np.ndarray) -> np.ndarray:
+    """One Newton step on the dynamics alone, the free controls held: from ``dz_0 = 0``, stage
+    by stage, ``E_r dr_k = -(e_k + E_z dz_k)`` and ``dz_{k+1}`` the last ``nz`` entries of
+    ``dr_k`` (one square solve per stage, with one right-hand side; the blocks as in
+    :func:`condense`). Returns ``dr`` (n, n_eq): the steps of ``(a_k, z_{k+1})``."""
+    n, neq = E.shape[0], E.shape[1]
+    nc, nu = core_r.size, unit_r.size
+    dr = np.empty((n, neq))
+    dz = np.zeros(nz)
+    Ec = np.empty((nc, nc))
+    rc = np.empty(nc)
+    for k in range(n):
+        Ek = E[k]
+        for a in range(nc):
+            for b in range(nc):
+                Ec[a, b] = Ek[core_r[a], ns + core_c[b]]
+            acc = e[k, core_r[a]]
+            for i in range(nz):
+                acc += Ek[core_r[a], i] * dz[i]
+            rc[a] = -acc
+        if nc:
+            x = np.linalg.solve(Ec, rc)
+            for a in range(nc):
+                dr[k, core_c[a]] = x[a]
+        for a in range(nu):
+            acc = e[k, unit_r[a]]
+            for i in range(nz):
+                acc += Ek[unit_r[a], i] * dz[i]
+            dr[k, unit_c[a]] = -acc / Ek[unit_r[a], ns + unit_c[a]]
+        dz = dr[k, neq - nz:].copy()
+    return dr
+
+
+@njit(cache=True)
 def reduce(H: np.ndarray, grad: np.ndarray, G: np.ndarray, g_in: np.ndarray, M: np.ndarray,
            m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Each stage's QP terms in ``s = (z_k, q_k)`` once ``dr = M ds + m`` is substituted.
@@ -255,6 +290,8 @@ def warm() -> None:
                                idx, idx, none, none)
     reduce(np.eye(3)[None].copy(), np.ones((1, 3)), np.ones((1, 1, 3)), np.ones((1, 1)), M, m)
     eliminated_multipliers(inv, diag, np.ones((1, 2)), idx, idx, none, none)
+    feasibility_sweep(np.ones((1, 2, 3)) + np.eye(2, 3)[None], np.ones((1, 2)), 1, 1, idx, idx,
+                      none, none)
     shift_curvature(np.eye(2)[None].copy(), np.eye(1), np.ones((1, 2)), np.ones((1, 1, 2)),
                     np.ones((1, 1)), 1, 1e-6, np.zeros((1, 1), np.bool_))
     # one stage: z (1), q (1), r = (z_next) (1); one equality row
@@ -263,5 +300,6 @@ def warm() -> None:
                         np.zeros(3), -np.ones(3), np.ones(3), 1, 2, 1, 1e-6)
 
 
-__all__ = ["condense", "eliminated_multipliers", "multiplier_estimate", "reduce",
+__all__ = ["condense", "eliminated_multipliers", "feasibility_sweep", "multiplier_estimate",
+           "reduce",
            "shift_curvature", "warm"]
