@@ -109,6 +109,9 @@ class SQPOptions:
     #: tries one Newton step on the dynamics alone before the next QP
     feasibility_sweep: bool = True
     sweep_max_pr: float = 1e-3
+    #: a control held at a bound (``riccati``) that the QP moves by more than this solves
+    #: the QP again with it free (0: never)
+    release_tol: float = 1e-3
 
 
 class StructuredSQP:
@@ -184,6 +187,9 @@ class StructuredSQP:
                                      + [np.arange(n * blk, n * blk + nz)])
         self._build_qp()
         self._stats: dict[str, object] = {}
+        # numba's machine code loaded now (compiled on the first use on a machine): it cost
+        # the first step 0.2 s otherwise (measured)
+        kernels.warm()
 
     # ------------------------------------------------------------------ QP structure
     def _build_qp(self) -> None:
@@ -461,36 +467,18 @@ class StructuredSQP:
             return w_s, ev_s, lg, lx, pr_s, du_s
         return None
 
-    def _qp_step(self, w: np.ndarray, ev: dict[str, Any], lbx: np.ndarray, ubx: np.ndarray,
-                 lbg: np.ndarray, ubg: np.ndarray, lam_x: np.ndarray,
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int] | None:
-        n, nz, ns, ny, ng, n_eq = self.n, self.nz, self.ns, self.ny, self.ng, self.n_eq
-        J, gv, H = ev["jac"], ev["g"].reshape(n, ng), ev["hess"]  # H: symmetric blocks
-        E, G = J[:, :n_eq, :], J[:, n_eq:, :]
-        # 1. condense: dr = M ds + m from E_s ds + E_r dr + e = 0
-        try:
-            M, m, Er_inv, Er_diag = kernels.condense(
-                np.ascontiguousarray(E), np.ascontiguousarray(gv[:, :n_eq]), ns, *self._blocks)
-        except Exception:  # a singular E_r (numba raises LinAlgError or ValueError)
-            return None
-        # 2. the reduced Hessian and gradient, the inequality rows in (z_k, q_k)
-        c = np.ascontiguousarray
-        Hr, gr, Gr, g_in = kernels.reduce(c(H), c(ev["grad"]), c(G), c(gv[:, n_eq:]), M, m)
-        AB = M[:, -nz:, :]  # dz_{k+1} = [A B] ds_k + b_k
-        b = m[:, -nz:]
-        if self._terminal is not None:
-            Ht, g_t = 0.5 * (ev["thess"] + ev["thess"].T), ev["tgrad"].copy()
-        else:
-            Ht, g_t = np.zeros((nz, nz)), np.zeros(nz)
+    def _solve_qp(self, w: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
+                  ubg: np.ndarray, Hr: np.ndarray, gr: np.ndarray, Gr: np.ndarray,
+                  g_in: np.ndarray, AB: np.ndarray, b: np.ndarray, Ht: np.ndarray,
+                  g_t: np.ndarray, active: np.ndarray | None) -> tuple[Any, ...] | None:
+        """Steps 2-3 of the module docstring on the condensed stage terms: the convexified QP
+        (``active``: the free controls held at a bound, for ``riccati``) solved by HPIPM.
+        Returns its step, row and bound multipliers, the curvature shift (or None) and
+        HPIPM's iterations; None when HPIPM fails."""
+        n, nz, ng, n_eq = self.n, self.nz, self.ng, self.n_eq
         shift = None
         mode = self.opt.convexify
-        if mode == "riccati":
-            # free controls held at a bound by their multiplier: the recursion treats them as
-            # fixed (their curvature does not matter while they stay there)
-            qi = self._y_idx[:, nz: ns]
-            wq, lo_q, hi_q, lq = w[qi], lbx[qi], ubx[qi], lam_x[qi]
-            tol, tol_lam = self.opt.active_tol, self.opt.active_lam
-            active = ((wq - lo_q <= tol) & (lq < -tol_lam)) | ((hi_q - wq <= tol) & (lq > tol_lam))
+        if mode == "riccati" and active is not None:
             Hr, gr, shift = kernels.shift_curvature(
                 np.ascontiguousarray(Hr), np.ascontiguousarray(Ht), np.ascontiguousarray(gr),
                 np.ascontiguousarray(AB), np.ascontiguousarray(b), nz, self.opt.min_eig,
@@ -522,6 +510,54 @@ class StructuredSQP:
         ds = x_qp.copy()
         if not np.all(np.isfinite(ds)):
             return None
+        return ds, lam_a.copy(), lam_xq.copy(), shift, int(st.get("iter_count", 0))
+
+    def _qp_step(self, w: np.ndarray, ev: dict[str, Any], lbx: np.ndarray, ubx: np.ndarray,
+                 lbg: np.ndarray, ubg: np.ndarray, lam_x: np.ndarray,
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int] | None:
+        n, nz, ns, ny, ng, n_eq = self.n, self.nz, self.ns, self.ny, self.ng, self.n_eq
+        J, gv, H = ev["jac"], ev["g"].reshape(n, ng), ev["hess"]  # H: symmetric blocks
+        E, G = J[:, :n_eq, :], J[:, n_eq:, :]
+        # 1. condense: dr = M ds + m from E_s ds + E_r dr + e = 0
+        try:
+            M, m, Er_inv, Er_diag = kernels.condense(
+                np.ascontiguousarray(E), np.ascontiguousarray(gv[:, :n_eq]), ns, *self._blocks)
+        except Exception:  # a singular E_r (numba raises LinAlgError or ValueError)
+            return None
+        # 2. the reduced Hessian and gradient, the inequality rows in (z_k, q_k)
+        c = np.ascontiguousarray
+        Hr, gr, Gr, g_in = kernels.reduce(c(H), c(ev["grad"]), c(G), c(gv[:, n_eq:]), M, m)
+        AB = M[:, -nz:, :]  # dz_{k+1} = [A B] ds_k + b_k
+        b = m[:, -nz:]
+        if self._terminal is not None:
+            Ht, g_t = 0.5 * (ev["thess"] + ev["thess"].T), ev["tgrad"].copy()
+        else:
+            Ht, g_t = np.zeros((nz, nz)), np.zeros(nz)
+        active = None
+        if self.opt.convexify == "riccati":
+            # free controls held at a bound by their multiplier: the recursion treats them as
+            # fixed (their curvature does not matter while they stay there)
+            qi = self._y_idx[:, nz: ns]
+            wq, lo_q, hi_q, lq = w[qi], lbx[qi], ubx[qi], lam_x[qi]
+            tol, tol_lam = self.opt.active_tol, self.opt.active_lam
+            active = ((wq - lo_q <= tol) & (lq < -tol_lam)) | ((hi_q - wq <= tol) & (lq > tol_lam))
+        qp_args = (w, lbx, ubx, lbg, ubg, Hr, gr, Gr, g_in, AB, b, Ht, g_t)
+        sol = self._solve_qp(*qp_args, active)
+        if sol is None:
+            return None
+        if active is not None and self.opt.release_tol > 0:
+            # a held control that the QP moves off its bound had the wrong curvature and no
+            # coupling in that QP: solved again with it free (the Newton step of the QP's own
+            # active set; halved the hand-overs to IPOPT with a 500 g/m2 crop, measured)
+            dq = sol[0][: n * ns].reshape(n, ns)[:, nz:]
+            released = active & (np.abs(dq) > self.opt.release_tol)
+            if released.any():
+                n_first = sol[4]
+                again = self._solve_qp(*qp_args, active & ~released)
+                if again is not None:
+                    sol = again[:4] + (again[4] + n_first,)
+        ds, lam_a, lam_xq, shift, n_qp_iter = sol
+        si = self._s_idx
         lam_a = lam_a.reshape(n, nz + self.n_in)
         pi, nu = lam_a[:, :nz].copy(), lam_a[:, nz:]
         if shift is not None:  # the dynamics multipliers of the QP before the shift
@@ -544,7 +580,7 @@ class StructuredSQP:
         lam_g = np.concatenate([mu, nu], axis=1).ravel()
         lam_x = np.zeros(self.nv)
         lam_x[si] = lam_xq
-        return dw, lam_g, lam_x, int(st.get("iter_count", 0))
+        return dw, lam_g, lam_x, n_qp_iter
 
     def stats(self) -> dict[str, object]:
         return dict(self._stats)
