@@ -89,8 +89,9 @@ class SQPOptions:
     hpipm_mu0: float = 0.1
     #: HPIPM's exit tolerances on its stationarity, equality, inequality and complementarity
     #: residuals: its defaults (1e-6 in ``speed`` mode) left the SQP's stationarity residual
-    #: stuck at 1e-6 (measured)
-    hpipm_tol: float = 1e-8
+    #: stuck at 1e-6; 1e-10 handed 4 of 240 steps at N = 60 to IPOPT where 1e-8 handed 9
+    #: (measured)
+    hpipm_tol: float = 1e-10
     #: a free control within ``active_tol`` of a bound whose multiplier exceeds ``active_lam``
     #: (pushing it out) is held there (``riccati``); an interior point's iterates sit about
     #: 1e-9 inside their bounds
