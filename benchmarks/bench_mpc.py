@@ -128,6 +128,10 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
             "python_overhead": 1e3 * float(per_step - np.mean(solve_a) - np.mean(plant)),
         },
         "projected_15_days_min": per_step * 10801 / 60.0,
+        # the first step (the solvers' construction and the cold start) counted once, not
+        # once per 240 steps: the later steps' mean wall time per step times 10,800, plus it
+        "projected_15_days_min_first_step_once": (
+            (run - solve_a[0]) / (steps - 1) * 10800 + solve_a[0]) / 60.0,
     }
 
 
@@ -156,12 +160,20 @@ def against_targets(runs: dict[str, dict]) -> dict[str, object]:
             p99 = r["solve_ms"].get("p99")
             row["p99_ms"] = p99
             row["p99_met"] = p99 is not None and p99 <= TARGETS["N30_p99_ms"]
+            # the first step builds the solvers (IPOPT's start and hand-over for the fast path)
+            p99_later = r.get("solve_ms_after_first_step", {}).get("p99")
+            row["p99_after_first_step_ms"] = p99_later
+            row["p99_after_first_step_met"] = p99_later is not None and \
+                p99_later <= TARGETS["N30_p99_ms"]
             row["converged_met"] = r["converged_share"] >= TARGETS["N30_converged"]
             if ref is not None:
                 row["speed_ratio_vs_ref30"] = ref["solve_ms"]["median"] / r["solve_ms"]["median"]
         else:
             row["median_met"] = r["solve_ms"]["median"] <= TARGETS["N60_median_ms"]
         row["15_days_met"] = r["projected_15_days_min"] <= TARGETS["15_days_min"]
+        once = r.get("projected_15_days_min_first_step_once")
+        row["projected_15_days_min_first_step_once"] = once
+        row["15_days_first_step_once_met"] = once is not None and once <= TARGETS["15_days_min"]
         out[name] = row
     return out
 

@@ -350,7 +350,9 @@ class EconomicMPC:
         (the previous plan's end state) with the previous last input held, the transcription's
         points and end state solved for. Repeating the last interval instead left a gap of
         about 1e-2 there, a thousand times the rest of the shifted plan's, and a second SQP
-        iteration in most steps (measured)."""
+        iteration in most steps (measured). Without a terminal value (the reference's
+        objective) the end state is kept: the solved one made the SQP stall in 115 of 720
+        steps of a faithful day, against 2 (measured; the cause is not known)."""
         lay = self._layout
         n = lay.n
         z = w[lay.z(n - 1)]
@@ -372,7 +374,8 @@ class EconomicMPC:
             if np.all(np.isfinite(rows)):
                 wk[lay.slacks] = np.maximum(rows + wk[lay.slacks], 0.0)
         w[lay.w(n - 1)] = wk
-        w[lay.z(n)] = z_end
+        if self.terminal_value is not None:
+            w[lay.z(n)] = z_end
         return w
 
     def decide(self, k: int, x: np.ndarray, forecast: Forecast) -> Decision:
