@@ -130,8 +130,8 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
         "projected_15_days_min": per_step * 10801 / 60.0,
         # the first step (the solvers' construction and the cold start) counted once, not
         # once per 240 steps: the later steps' mean wall time per step times 10,800, plus it
-        "projected_15_days_min_first_step_once": (
-            (run - solve_a[0]) / (steps - 1) * 10800 + solve_a[0]) / 60.0,
+        "projected_15_days_min_first_step_once": float(
+            ((run - solve_a[0]) / (steps - 1) * 10800 + solve_a[0]) / 60.0),
     }
 
 
@@ -163,8 +163,8 @@ def against_targets(runs: dict[str, dict]) -> dict[str, object]:
             # the first step builds the solvers (IPOPT's start and hand-over for the fast path)
             p99_later = r.get("solve_ms_after_first_step", {}).get("p99")
             row["p99_after_first_step_ms"] = p99_later
-            row["p99_after_first_step_met"] = p99_later is not None and \
-                p99_later <= TARGETS["N30_p99_ms"]
+            row["p99_after_first_step_met"] = bool(p99_later is not None and
+                                                   p99_later <= TARGETS["N30_p99_ms"])
             row["converged_met"] = r["converged_share"] >= TARGETS["N30_converged"]
             if ref is not None:
                 row["speed_ratio_vs_ref30"] = ref["solve_ms"]["median"] / r["solve_ms"]["median"]
@@ -173,7 +173,8 @@ def against_targets(runs: dict[str, dict]) -> dict[str, object]:
         row["15_days_met"] = r["projected_15_days_min"] <= TARGETS["15_days_min"]
         once = r.get("projected_15_days_min_first_step_once")
         row["projected_15_days_min_first_step_once"] = once
-        row["15_days_first_step_once_met"] = once is not None and once <= TARGETS["15_days_min"]
+        row["15_days_first_step_once_met"] = bool(once is not None and
+                                                  once <= TARGETS["15_days_min"])
         out[name] = row
     return out
 
