@@ -338,29 +338,13 @@ def test_feasibility_sweep_solves_the_linearised_dynamics_stage_by_stage():
                                       np.array([n_eq - 1])), dr)
 
 
-@pytest.mark.parametrize("transcription", ["collocation", "multiple_shooting"])
-def test_shifted_warm_start_keeps_the_dynamics_on_its_new_last_interval(setting, transcription):
-    """The warm start's new last interval (the previous plan's end, the last input held)
-    satisfies the transcription's rows and the soft limits; repeating the previous last
-    interval, as a plain shift does, leaves a gap there."""
-    model, D, x0 = setting
-    mpc = _mpc(model, "hpipm", transcription)
-    mpc.reset(x0, np.zeros(4))
-    assert mpc.decide(0, x0, _forecast(D, 0)).converged
-    lay, stage = mpc._layout, mpc._nlp_parts[4]
-    step = lay.nz + lay.nw_stage
-    shifted = mpc._shift(mpc._warm["x"], step, 0)
-    D1 = _forecast(D, 1).disturbances
-
-    def last_rows(w):
-        g = np.array(stage(w[lay.z(N - 1)], w[lay.w(N - 1)], w[lay.z(N)], D1[N - 1], 0.0,
-                           0.0)[0]).ravel()
-        return g[: mpc._row_limits], g[mpc._row_limits:]
-
-    eq_plain, _ = last_rows(shifted)
-    eq, soft = last_rows(mpc._fill_tail(shifted.copy(), D1))
-    assert np.max(np.abs(eq)) <= 1e-8 < np.max(np.abs(eq_plain))
-    assert np.all(soft <= 1e-9)
+def test_soft_limit_slacks_are_the_sqps_elastic_controls(setting):
+    """The feasibility step moves a soft limit's slack where the moved states exceed the
+    limit: the SQP finds those slacks from the stage's Jacobian pattern (a free control in
+    one inequality row and no other row)."""
+    model, _, _ = setting
+    mpc = _mpc(model, "hpipm")
+    lay = mpc._layout
     # the soft limits' slacks are the SQP's elastic controls (one row each, no other row)
     rows, cols = mpc.solver._elastic
     assert rows.tolist() == list(range(lay.n_s))

@@ -345,39 +345,6 @@ class EconomicMPC:
         out[first: -block] = vec[first + block:]
         return out
 
-    def _fill_tail(self, w: np.ndarray, D: np.ndarray) -> np.ndarray:
-        """The shifted plan's new last interval made to satisfy the dynamics: from its start
-        (the previous plan's end state) with the previous last input held, the transcription's
-        points and end state solved for. Repeating the last interval instead left a gap of
-        about 1e-2 there, a thousand times the rest of the shifted plan's, and a second SQP
-        iteration in most steps (measured). Without a terminal value (the reference's
-        objective) the end state is kept: the solved one made the SQP stall in 115 of 720
-        steps of a faithful day, against 2 (measured; the cause is not known)."""
-        lay = self._layout
-        n = lay.n
-        z = w[lay.z(n - 1)]
-        v = w[lay.w(n - 1)][:N_U].copy()
-        try:
-            extra, x_end = self._transcription.interval(z[:N_X], v, D[n - 1])
-        except RuntimeError:  # the Newton solve failed: keep the repeated interval
-            return w
-        if not (np.all(np.isfinite(extra)) and np.all(np.isfinite(x_end))):
-            return w
-        wk = w[lay.w(n - 1)]
-        if lay.n_coll:
-            wk[lay.collocation] = extra
-        z_end = self.state_variable(x_end, v)
-        if lay.n_s:
-            # the soft limits' slacks at the new end state: the rows read excess - slack
-            g = np.array(self._nlp_parts[4](z, wk, z_end, D[n - 1], 0.0, 0.0)[0]).ravel()
-            rows = g[self._row_limits: self._row_limits + lay.n_s]
-            if np.all(np.isfinite(rows)):
-                wk[lay.slacks] = np.maximum(rows + wk[lay.slacks], 0.0)
-        w[lay.w(n - 1)] = wk
-        if self.terminal_value is not None:
-            w[lay.z(n)] = z_end
-        return w
-
     def decide(self, k: int, x: np.ndarray, forecast: Forecast) -> Decision:
         """Solve the OCP from state ``x`` with the forecast for the next N intervals."""
         n = self.horizon
@@ -400,7 +367,7 @@ class EconomicMPC:
             args["x0"] = self._initial_guess(z0, D)
         else:
             step = lay.nz + lay.nw_stage
-            w0 = self._fill_tail(self._shift(self._warm["x"], step, 0), D)
+            w0 = self._shift(self._warm["x"], step, 0)
             w0[lay.z(0)] = z0
             args["x0"] = w0
             if self.settings.solver != "ipopt":

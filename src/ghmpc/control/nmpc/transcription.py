@@ -57,11 +57,6 @@ class RK4Shooting:
         """Extra variables (none) and the interval-end state from ``x`` with ``v`` held."""
         return np.zeros(0), np.array(self._map(x, v, d)).ravel()
 
-    def interval(self, x: np.ndarray, v: np.ndarray, d: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
-        """The interval's extra variables (none) and end state: the RK4 step is the stage."""
-        return self.first_guess(x, v, d)
-
     def step(self, z: np.ndarray, v: np.ndarray, d: np.ndarray) -> np.ndarray:
         """The scaled state after one interval."""
         return np.array(self._map(z, v, d)).ravel()
@@ -116,12 +111,6 @@ class RadauCollocation:
 
     def step(self, z: np.ndarray, v: np.ndarray, d: np.ndarray) -> np.ndarray:
         """The collocation equations solved by Newton's method from the RK4 guess."""
-        return self.interval(z, v, d)[1]
-
-    def interval(self, z: np.ndarray, v: np.ndarray, d: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
-        """Extra variables and interval-end state that satisfy the collocation equations
-        (Newton's method from the RK4 guess): the warm start's new last interval."""
         if self._newton is None:
             zc = ca.SX.sym("zc", N_X, 3)
             z0, vv, dd = ca.SX.sym("z0", N_X), ca.SX.sym("v", N_U), ca.SX.sym("d", N_D)
@@ -130,8 +119,7 @@ class RadauCollocation:
             self._newton = ca.rootfinder("collocation_step", "newton", g, {"abstol": 1e-12})
         guess = np.array(self._guess(z, v, d)).ravel(order="F")
         sol = np.array(self._newton(guess, np.r_[z, v, d])).ravel()
-        extra = sol if not self.end_is_state else sol[: 2 * N_X]
-        return extra, sol[-N_X:].copy()
+        return sol[-N_X:]
 
 
 def make_transcription(name: str, rhs: Rhs, dt: float, substeps: int, end_is_state: bool = True
