@@ -9,8 +9,9 @@ import casadi as ca
 from ghmpc.control.nmpc.settings import MPCSettings
 
 #: SQP iterations before the fast path hands a step to IPOPT: a warm-started solve converges
-#: in 1-3 (measured), so more mean a hard step that IPOPT solves faster
-SQP_MAX_ITER = 10
+#: in 1-5 (measured: none later in 240 steps), so more mean a hard step that IPOPT solves
+#: faster (a day at 500 g/m2: mean step 14.1 ms at 6 against 16.7 ms at 10)
+SQP_MAX_ITER = 6
 
 
 def ipopt_warm_options() -> dict[str, object]:
