@@ -108,6 +108,11 @@ class SQPOptions:
     estimate_multipliers: bool = True
     #: shorter steps (1/2, 1/4 of the last) tried per solve before it ends as stalled
     max_backtracks: int = 8
+    #: no shorter steps once the residuals are within this factor of the tolerances: there a
+    #: stall is a floor (the stationarity residual stuck at 1-2e-6 while the constraint
+    #: violation alternated; the shorter steps kept it going to the iteration cap, and IPOPT
+    #: then finished it in one iteration, measured)
+    backtrack_above: float = 10.0
     #: an iterate that meets ``tol_du`` with a constraint violation up to ``sweep_max_pr``
     #: tries one Newton step on the dynamics alone before the next QP
     feasibility_sweep: bool = True
@@ -377,9 +382,10 @@ class StructuredSQP:
             # less, from the first step on, is a step outside Newton's region
             stalled = it >= since + 1 and \
                 max(pr / max(pr_prev, opt.tol_pr), du / max(du_prev, opt.tol_du)) > opt.stall_ratio
-            if stalled and backtracks < opt.max_backtracks and last is not None:
+            r_prev = max(pr_prev / max(opt.tol_pr, 1e-300), du_prev / max(opt.tol_du, 1e-300))
+            if stalled and backtracks < opt.max_backtracks and last is not None and \
+                    r_prev > opt.backtrack_above:
                 # a shorter step along the last one, if it lowers the residuals enough
-                r_prev = max(pr_prev / opt.tol_pr, du_prev / opt.tol_du)
                 w0, lg0, lx0, dw0, lg1, lx1 = last
                 for alpha in (0.5, 0.25):
                     backtracks += 1
