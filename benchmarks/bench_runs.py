@@ -4,13 +4,15 @@
   including the model build, with the compiled stage library cached (target <= 15 s) and,
   once, with an empty compile cache (what a first run on a fresh machine pays);
 * the command ``make run`` runs after the install: the 1-day league of no control, the rule
-  controller and the NMPC (target <= 60 s).
+  controller and the NMPC (target <= 60 s);
+* with ``--fifteen-days``, a 15-day ``ghmpc run`` of the NMPC (target <= 2 min).
 
 Each command runs as a user runs it (a subprocess, output to a file, no terminal). The load
 average before and after is recorded: on a shared machine the wall times are inflated.
 
-Run: .venv/bin/python benchmarks/bench_runs.py [--skip-cold]
-Writes benchmarks/results/runs.json.
+Run: .venv/bin/python benchmarks/bench_runs.py [--skip-cold] [--fifteen-days]
+Writes benchmarks/results/runs.json (the entries measured now replace the same entries of an
+earlier invocation; each records when it was measured).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from pathlib import Path
 OUT = Path(__file__).parent / "results" / "runs.json"
 GHMPC = [sys.executable, "-m", "ghmpc.cli"]
 TARGETS_S = {"run_1day_nempc_cached": 15.0, "make_run_league": 60.0,
-             "make_run_league_empty_cache": 60.0}
+             "make_run_league_empty_cache": 60.0, "run_15days_nempc_cached": 120.0}
 
 
 def timed(cmd: list[str], env: dict[str, str]) -> dict[str, object]:
@@ -46,6 +48,7 @@ def timed(cmd: list[str], env: dict[str, str]) -> dict[str, object]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--skip-cold", action="store_true", help="skip the empty-cache run")
+    ap.add_argument("--fifteen-days", action="store_true", help="also a 15-day NMPC run")
     args = ap.parse_args()
     env = {**os.environ, "MPLBACKEND": "Agg"}
     env.pop("GHMPC_JIT", None)
@@ -60,13 +63,11 @@ def main() -> None:
             results["run_1day_nempc_empty_cache"] = timed([*run, "--out", f"{tmp}/cold"], cold_env)
         timed([*run, "--out", f"{tmp}/warmup"], env)  # fills the default cache if needed
         results["run_1day_nempc_cached"] = timed([*run, "--out", f"{tmp}/cached"], env)
-        kpis = json.loads((Path(tmp) / "cached" / "kpis.json").read_text())
-        results["run_1day_nempc_cached"]["mpc_derivatives"] = kpis["meta"].get("mpc_derivatives")
-        results["run_1day_nempc_cached"]["solve_median_ms"] = \
-            1e3 * kpis["solver"]["solve_time_median_s"]
-        results["run_1day_nempc_cached"]["converged_share"] = kpis["solver"]["converged_share"]
-        results["run_1day_nempc_cached"]["status_counts"] = kpis["solver"]["status_counts"]
-        results["run_1day_nempc_cached"]["build_s"] = kpis["meta"].get("build_s")
+        _solver_figures(results["run_1day_nempc_cached"], Path(tmp) / "cached")
+        if args.fifteen_days:
+            days15 = [*run[:run.index("--days") + 1], "15", *run[run.index("--days") + 2:]]
+            results["run_15days_nempc_cached"] = timed([*days15, "--out", f"{tmp}/d15"], env)
+            _solver_figures(results["run_15days_nempc_cached"], Path(tmp) / "d15")
         league = [*GHMPC, "league", "--days", "1", "--dt", "120", "--horizon", "30",
                   "--controllers", "none,rule,nempc", "--jit", "-q", "--out", f"{tmp}/league"]
         results["make_run_league"] = timed(league, env)
@@ -82,9 +83,27 @@ def main() -> None:
         assert isinstance(r, dict)
         r["target_s"] = target
         r["met"] = bool(r["exit_code"] == 0 and float(r["wall_s"]) <= target)
+    now = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    for r in results.values():
+        assert isinstance(r, dict)
+        r["measured_at"] = now
+    previous = json.loads(OUT.read_text()).get("runs", {}) if OUT.exists() else {}
     OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps({"machine": {"cores": os.cpu_count()}, "runs": results}, indent=2))
+    OUT.write_text(json.dumps({"machine": {"cores": os.cpu_count()},
+                               "runs": {**previous, **results}}, indent=2))
     print(json.dumps(results, indent=1))
+
+
+def _solver_figures(row: object, out: Path) -> None:
+    """The run's solver figures from its kpis.json, added to its timing row."""
+    assert isinstance(row, dict)
+    kpis = json.loads((out / "kpis.json").read_text())
+    row["mpc_derivatives"] = kpis["meta"].get("mpc_derivatives")
+    row["solve_median_ms"] = 1e3 * kpis["solver"]["solve_time_median_s"]
+    row["solve_mean_ms"] = 1e3 * kpis["solver"]["solve_time_mean_s"]
+    row["converged_share"] = kpis["solver"]["converged_share"]
+    row["status_counts"] = kpis["solver"]["status_counts"]
+    row["build_s"] = kpis["meta"].get("build_s")
 
 
 if __name__ == "__main__":

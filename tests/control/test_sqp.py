@@ -338,9 +338,41 @@ def test_feasibility_sweep_solves_the_linearised_dynamics_stage_by_stage():
                                       np.array([n_eq - 1])), dr)
 
 
+def test_feasibility_step_returns_perturbed_states_to_the_solution(setting):
+    """From a converged plan whose states (not controls) were moved off the dynamics, the
+    dynamics-only step with the controls held restores the plan to the tolerances; a moved
+    control it cannot restore, and it keeps the iterate then (None)."""
+    model, D, x0 = setting
+    mpc, captured = _capturing(model)
+    mpc.decide(0, x0, _forecast(D, 0))
+    sqp, warm, lay = mpc.solver, mpc._warm, mpc._layout
+    args = {k: np.asarray(captured[k]) for k in ("p", "lbx", "ubx", "lbg", "ubg")}
+    rng = np.random.default_rng(7)
+    w = warm["x"].copy()
+    for k in range(1, N + 1):
+        w[lay.z(k)][: 11] += 1e-5 * rng.uniform(-1, 1, 11)
+    ev = sqp._evaluate(w, args["p"])
+    pr, _ = sqp._residuals(w, ev, warm["lam_g"], warm["lam_x"], args["lbx"], args["ubx"],
+                           args["lbg"], args["ubg"])
+    assert pr > 1e-6  # the moved states violate the dynamics
+    done = sqp._try_sweep(w, ev, args["p"], warm["lam_g"], warm["lam_x"], args["lbx"],
+                          args["ubx"], args["lbg"], args["ubg"])
+    assert done is not None
+    w_s, _, _, _, pr_s, du_s = done
+    assert pr_s <= 1e-6 and du_s <= 1e-6
+    np.testing.assert_allclose(w_s, warm["x"], atol=1e-6)  # moved by 1e-5, back within tol
+    # a moved input: the states follow it, the plan is no longer optimal
+    w2 = warm["x"].copy()
+    w2[lay.w(3)][0] = np.clip(w2[lay.w(3)][0] + 0.2, 0.0, 1.0) if w2[lay.w(3)][0] < 0.5 \
+        else w2[lay.w(3)][0] - 0.2
+    ev2 = sqp._evaluate(w2, args["p"])
+    assert sqp._try_sweep(w2, ev2, args["p"], warm["lam_g"], warm["lam_x"], args["lbx"],
+                          args["ubx"], args["lbg"], args["ubg"]) is None
+
+
 def test_soft_limit_slacks_are_the_sqps_elastic_controls(setting):
     """The feasibility step moves a soft limit's slack where the moved states exceed the
-    limit: the SQP finds those slacks from the stage's Jacobian pattern (a free control in
+    limit; the SQP finds those slacks from the stage's Jacobian pattern (a free control in
     one inequality row and no other row)."""
     model, _, _ = setting
     mpc = _mpc(model, "hpipm")

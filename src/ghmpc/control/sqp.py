@@ -382,7 +382,7 @@ class StructuredSQP:
             # less, from the first step on, is a step outside Newton's region
             stalled = it >= since + 1 and \
                 max(pr / max(pr_prev, opt.tol_pr), du / max(du_prev, opt.tol_du)) > opt.stall_ratio
-            r_prev = max(pr_prev / max(opt.tol_pr, 1e-300), du_prev / max(opt.tol_du, 1e-300))
+            r_prev = max(pr_prev / opt.tol_pr, du_prev / opt.tol_du)
             if stalled and backtracks < opt.max_backtracks and last is not None and \
                     r_prev > opt.backtrack_above:
                 # a shorter step along the last one, if it lowers the residuals enough

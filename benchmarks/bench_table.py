@@ -1,0 +1,90 @@
+"""The 15-day table's wall time against its target (docs/experiments.md, "Timing"): the paper's
+8 runs (no control, rule-based, NEMPC with and without the CO2 cost, in both model variants)
+on 2 workers, target <= 10 min.
+
+Runs ``ghmpc reproduce table --days 15 --controllers none,nempc,nempc-money,rule`` as a user
+does (a subprocess, output to a file) into a temporary folder, or, with ``--from DIR``, reads a
+finished run of that command; writes the command's own wall time (its ``results.json``) and
+each run's wall time and solver figures (its ``kpis.json``) to
+benchmarks/results/table.json.
+
+Run: .venv/bin/python benchmarks/bench_table.py [--from DIR] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+OUT = Path(__file__).parent / "results" / "table.json"
+CONTROLLERS = "none,nempc,nempc-money,rule"
+TARGET_MIN = 10.0
+
+
+def summarise(folder: Path) -> dict[str, object]:
+    results = json.loads((folder / "results.json").read_text())
+    runs: dict[str, object] = {}
+    for kpis_file in sorted(folder.glob("*/*/kpis.json")):
+        k = json.loads(kpis_file.read_text())
+        row: dict[str, object] = {"wall_min": float(k["meta"]["wall_s"]) / 60.0}
+        solver = k.get("solver")
+        if solver and solver.get("solve_time_median_s") is not None:
+            counts = solver["status_counts"]
+            row.update({
+                "solve_median_ms": 1e3 * solver["solve_time_median_s"],
+                "solve_mean_ms": 1e3 * solver["solve_time_mean_s"],
+                "converged_share": solver["converged_share"],
+                "handed_to_ipopt": sum(n for s, n in counts.items() if "after SQP" in s),
+                "shifted_plan_applied": sum(n for s, n in counts.items() if "cold retry" in s),
+            })
+        runs[f"{kpis_file.parent.parent.name}/{kpis_file.parent.name}"] = row
+    wall_min = float(results["wall_s"]) / 60.0
+    commit = [line.split(":", 1)[1].strip() for line in
+              (folder / "report.md").read_text().splitlines() if line.startswith("* git commit:")]
+    return {"git_commit": commit[0] if commit else None, "settings": results["settings"], "failed": results["failed"], "runs": runs,
+            "wall_min": wall_min, "target_min": TARGET_MIN, "met": wall_min <= TARGET_MIN}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--from", dest="src", type=Path, help="a finished table folder to read")
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory(prefix="ghmpc-bench-table-") as tmp:
+        folder = args.src
+        out: dict[str, object] = {}
+        if folder is None:
+            folder = Path(tmp) / "table"
+            cmd = [sys.executable, "-m", "ghmpc.cli", "reproduce", "table", "--days", "15",
+                   "--controllers", CONTROLLERS, "--workers", str(args.workers), "-q",
+                   "--out", str(folder)]
+            env = {**os.environ, "MPLBACKEND": "Agg"}
+            env.pop("GHMPC_JIT", None)
+            load = os.getloadavg()[0]
+            with open(Path(tmp) / "log.txt", "w") as log:
+                t0 = time.perf_counter()
+                proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env,
+                                      check=False)
+            out = {"command": " ".join(cmd[1:]), "exit_code": proc.returncode,
+                   "process_wall_min": (time.perf_counter() - t0) / 60.0,
+                   "load_average_1min_before": load,
+                   "load_average_1min_after": os.getloadavg()[0]}
+            if proc.returncode != 0:
+                raise SystemExit(f"the table command failed ({proc.returncode})")
+        else:
+            out = {"read_from": str(folder)}
+        out.update(summarise(folder))
+    out["written_at"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text(json.dumps(out, indent=2))
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
