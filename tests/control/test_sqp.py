@@ -371,9 +371,9 @@ def test_feasibility_step_returns_perturbed_states_to_the_solution(setting):
 
 
 def test_soft_limit_slacks_are_the_sqps_elastic_controls(setting):
-    """The feasibility step moves a soft limit's slack where the moved states exceed the
-    limit; the SQP finds those slacks from the stage's Jacobian pattern (a free control in
-    one inequality row and no other row)."""
+    """The controls the feasibility step may move to take up a soft limit's excess are found
+    from the stage's Jacobian pattern (a free control in one inequality row and no other
+    row): exactly the soft limits' slacks, each with its own row."""
     model, _, _ = setting
     mpc = _mpc(model, "hpipm")
     lay = mpc._layout
