@@ -340,17 +340,24 @@ def test_milestones_set_the_phase_in_the_worker_only():
         seen.append(job.snapshot().phase)  # "starting"
         _milestone_a()
         seen.append(job.snapshot().phase)
+        traced.append(sys.gettrace() is not previous)
         _milestone_b()
         seen.append(job.snapshot().phase)
+        traced.append(sys.gettrace() is not previous)
         progress(1, 2)
+        seen.append(job.snapshot().phase)
+        progress(2, 2)
         seen.append(job.snapshot().phase)
         return "ok"
 
     previous = sys.gettrace()
+    traced = []
     job = jobs.Job("m", target, milestones=((_milestone_a, "phase A"), (_milestone_b, "phase B")))
     job.start()
     assert job.join(10) and job.result == "ok"
-    assert seen == ["starting", "phase A", "phase B", "running"]
+    assert seen == ["starting", "phase A", "phase B", "running", jobs.AFTER_STEPS]
+    # traced until the last milestone is entered, then the thread's trace function is back
+    assert traced == [True, False]
     _milestone_a()  # this thread is not traced
     assert job.snapshot().phase == jobs.DONE
     assert sys.gettrace() is previous
@@ -362,13 +369,14 @@ def test_run_milestones_are_functions_of_the_run():
 
     names = {fn.__name__ for fn, _ in layers.run_milestones()}
     assert names == {"prepare_weather", "economic_series", "make_controller",
-                     "compile_functions", "run_closed_loop", "compute_kpis", "write_outputs"}
+                     "compile_functions", "run_closed_loop"}
+    # the closed loop comes last: the tracer ends there
+    assert layers.run_milestones()[-1][0].__name__ == "run_closed_loop"
     # run_scenario and the scenario preparation it shares with the environment
     called = set(runner.run_scenario.__code__.co_names) | set(
         runner.prepare_scenario.__code__.co_names)
     assert "prepare_scenario" in runner.run_scenario.__code__.co_names
-    assert {"prepare_weather", "economic_series", "make_controller", "run_closed_loop",
-            "compute_kpis", "write_outputs"} <= called
+    assert {"prepare_weather", "economic_series", "make_controller", "run_closed_loop"} <= called
 
 
 def test_remaining_time_estimate():

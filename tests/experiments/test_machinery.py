@@ -93,3 +93,30 @@ def test_serial_execution_records_failures_and_keeps_order():
     assert outs[3].value == 30
     with pytest.raises(ValueError, match="unique"):
         execute([Task("a", _boom, {"x": 1}), Task("a", _boom, {"x": 1})], workers=0)
+
+
+def _worker_settings() -> tuple:
+    import os
+
+    import dask
+
+    return (os.environ.get("MALLOC_TRIM_THRESHOLD_"),
+            dask.config.get("distributed.worker.profile.enabled"))
+
+
+@pytest.mark.allow_hosts(["127.0.0.1", "localhost"])  # dask's LocalCluster on TCP localhost
+def test_local_workers_keep_the_adaptive_malloc_and_run_unprofiled(monkeypatch):
+    """dask's nannies set MALLOC_TRIM_THRESHOLD_ (a 1-day NMPC run 19-21 s against 14 s) and
+    profile every task: the local cluster's workers run without either, also a worker the
+    nanny starts again."""
+    pytest.importorskip("distributed")
+    import os
+
+    from ghmpc.experiments.execution import dask_client
+
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    with dask_client(None, 1) as client:
+        assert set(client.run(_worker_settings).values()) == {(None, False)}
+        client.restart()
+        assert set(client.run(_worker_settings).values()) == {(None, False)}
+    assert "MALLOC_TRIM_THRESHOLD_" not in os.environ  # nor is this process's environment set

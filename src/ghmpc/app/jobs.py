@@ -12,7 +12,10 @@ step; it then raises :class:`Cancelled`, which unwinds the closed loop and is ca
 Phases before the first step (loading data, building and compiling the controller, the first
 solve) are seen through *milestones*: functions whose entry, in the worker thread only, sets the
 phase. A trace function of that thread compares each called code object with the milestones'
-(one set look-up per Python call; the target itself is not changed).
+(one set look-up per Python call; the target itself is not changed). It is removed when the
+last milestone is entered (the closed loop): a trace function is called on every Python call,
+and cost 1-2 s of a 12-s 1-day NMPC run measured. From there the progress callback tells the
+phase: "running", then :data:`AFTER_STEPS` when the last step is done.
 """
 
 from __future__ import annotations
@@ -32,6 +35,8 @@ log = logging.getLogger(__name__)
 
 #: States of a job.
 QUEUED, RUNNING, DONE, FAILED, CANCELLED = "queued", "running", "done", "failed", "cancelled"
+#: The phase once the last step is done (the run's milestones end with its closed loop).
+AFTER_STEPS = "computing the KPIs and writing the run to disk"
 
 
 class Cancelled(Exception):
@@ -127,6 +132,8 @@ class Job:
                 self.first_step = now
                 self.phase = "running"
             self.done, self.total = int(done), int(total)
+            if done >= total:
+                self.phase = AFTER_STEPS
         if self._cancel.is_set():
             raise _Cancelled()
 
@@ -202,11 +209,13 @@ def milestone_tracer(milestones: Sequence[tuple[Callable[..., Any], str]],
                      set_phase: Callable[[str], None]) -> Callable[..., Any] | None:
     """A trace function (``sys.settrace``) that calls ``set_phase(text)`` when one of the
     milestones' functions is entered, and hands every event on to the thread's previous trace
-    function (a coverage tool's); None without milestones."""
+    function (a coverage tool's); None without milestones. Entering the last milestone puts
+    the previous trace function back (see the module's text)."""
     codes = {getattr(fn, "__code__", None): text for fn, text in milestones}
     codes.pop(None, None)
     if not codes:
         return None
+    last = getattr(milestones[-1][0], "__code__", None)
     previous = sys.gettrace()
 
     def trace(frame: Any, event: Any, arg: Any) -> Any:
@@ -214,6 +223,8 @@ def milestone_tracer(milestones: Sequence[tuple[Callable[..., Any], str]],
             text = codes.get(frame.f_code)
             if text is not None:
                 set_phase(text)
+                if frame.f_code is last:  # the last milestone: the thread is not traced on
+                    sys.settrace(previous)
         return previous(frame, event, arg) if previous is not None else None
 
     return trace

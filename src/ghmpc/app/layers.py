@@ -301,10 +301,11 @@ ProgressFn = Callable[[int, int], None]
 
 
 def run_milestones() -> tuple[tuple[Callable[..., Any], str], ...]:
-    """The phases of :func:`ghmpc.scenario.run_scenario`, by the function that starts
-    each (for :class:`ghmpc.app.jobs.Job`'s ``milestones``), in the order they come."""
-    from ghmpc.control import closed_loop, codegen, kpi
-    from ghmpc.scenario import outputs, weather
+    """The phases of :func:`ghmpc.scenario.run_scenario` up to its closed loop, by the
+    function that starts each (for :class:`ghmpc.app.jobs.Job`'s ``milestones``), in the order
+    they come; the closed loop is the last (:func:`ghmpc.app.jobs.milestone_tracer`)."""
+    from ghmpc.control import closed_loop, codegen
+    from ghmpc.scenario import weather
 
     return (
         (weather.prepare_weather, "loading the weather"),
@@ -313,8 +314,6 @@ def run_milestones() -> tuple[tuple[Callable[..., Any], str], ...]:
         (codegen.compile_functions,
          "compiling the controller's derivatives (C compiler; cached for later runs)"),
         (closed_loop.run_closed_loop, "first step (the MPC's first optimisation is the slowest)"),
-        (kpi.compute_kpis, "computing the KPIs"),
-        (outputs.write_outputs, "writing the run to disk"),
     )
 
 
@@ -324,13 +323,15 @@ def run_app_scenario(s: RunSettings, choice: ActuatorChoice | None = None,
                      out: str | Path | None = None) -> ScenarioRun:
     """:func:`ghmpc.scenario.run_scenario` with the actuator choice carried in the scenario's
     ``actuator_scale`` (so the scenario file reproduces it); with ``out`` the run's files are
-    written there as ``ghmpc run --out`` writes them."""
+    written there as ``ghmpc run --out`` writes them, but for the PNG plot (the page draws its
+    own charts)."""
     from ghmpc.scenario import run as scenario_run
 
     choice = ActuatorChoice() if choice is None else choice
     say = phase or (lambda _text: None)
     say("starting")
-    run = scenario_run.run_scenario(with_actuators(s, choice), out=out, progress=progress)
+    run = scenario_run.run_scenario(with_actuators(s, choice), out=out, progress=progress,
+                                    plot=False)
     run.kpis["meta"] = {**run.kpis.get("meta", {}), "actuators": choice.to_dict()}
     return run
 

@@ -683,10 +683,21 @@ def progress_panel() -> None:
                     st.code(details)
         return
     snaps = [job.snapshot() for job in held]
-    if any(snap.finished for snap in snaps):
+    # a finished run, or a run that left the queue (the bar was drawn every 3 s while it
+    # waited, and would notice its end up to 3 s late): the whole page again
+    if any(snap.finished for snap in snaps) or poll_every(snaps) != ss.get("poll_every"):
         st.rerun()
     for n, (job, snap) in enumerate(zip(held, snaps, strict=True)):
         job_bar(job, snap, "cancel_button" if n == 0 else f"cancel_button_{job.number}")
+
+
+def poll_every(snaps: list[jobs.JobSnapshot]) -> float | None:
+    """Seconds between two refreshes of the job bars: every second while a run of the session
+    runs, every 3 s while its runs only wait in the queue (thirty waiting pages cost the server
+    less), never without runs."""
+    if any(snap.status == jobs.RUNNING for snap in snaps):
+        return 1.0
+    return 3.0 if snaps else None
 
 
 def job_bar(job: pool.JobView, snap: jobs.JobSnapshot, key: str) -> None:
@@ -947,11 +958,7 @@ def page() -> None:
             st.warning(note)
     st.title("Greenhouse MPC lab")
     pool.get_pool(host_config()).start()  # the workers come up with the first visitor
-    # the bar refreshes every second while a run of the session runs, every 3 s while its runs
-    # only wait in the queue (thirty waiting pages cost the server less)
-    held = st.session_state.jobs
-    running = any(j.snapshot().status == jobs.RUNNING for j in held)
-    every = 1.0 if running else 3.0 if held else None
+    every = st.session_state.poll_every = poll_every([j.snapshot() for j in st.session_state.jobs])
     st.fragment(run_every=every)(progress_panel)()
     tabs = st.tabs(["1 · Structure", "2 · Location", "3 · Actuators", "4 · Control & run",
                     "Results", "Lessons"])

@@ -208,6 +208,8 @@ class _Reporter:
         if self.state["first_step"] is None:
             self.state["first_step"], self.state["phase"] = time.time(), "running"
         self.state["done"], self.state["total"] = int(done), int(total)
+        if done >= total:
+            self.state["phase"] = jobs.AFTER_STEPS
         if time.monotonic() - self._last >= WRITE_EVERY_S or done >= total:
             self.write()
         if self._cancel.exists():

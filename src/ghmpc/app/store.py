@@ -5,16 +5,15 @@ reload opens a new Streamlit session with the same address, which finds its fold
 
     $GHMPC_APP_DIR/sessions/<session id>/runs/<NNN>-<label>/   trajectory.parquet, kpis.json,
                                                                scenario.json, report.md,
-                                                               trajectory.png, trajectory.csv,
-                                                               app_run.json
+                                                               trajectory.csv, app_run.json
     $GHMPC_APP_DIR/sessions/<session id>/uploads/<sha256>/weather.csv
 
 ``$GHMPC_APP_DIR`` defaults to ``$XDG_DATA_HOME/ghmpc/app`` (``~/.local/share/ghmpc/app``). The
-run's files are those ``ghmpc run --out`` writes (:func:`ghmpc.control.runner.write_outputs`)
-plus the CSV and ``app_run.json`` (label, actuator choice, wall time, site), which is written
-last: a folder without it is an unfinished run and is not listed. Sessions untouched for
-``$GHMPC_APP_KEEP_DAYS`` days (default :data:`DEFAULT_KEEP_DAYS`) are removed when a new
-browser session starts. Nothing here imports Streamlit.
+run's files are those ``ghmpc run --out`` writes (:func:`ghmpc.scenario.outputs.write_outputs`)
+but the PNG plot (the page draws its own charts), plus the CSV and ``app_run.json`` (label,
+actuator choice, wall time, site), which is written last: a folder without it is an
+unfinished run and is not listed. Sessions untouched for ``$GHMPC_APP_KEEP_DAYS`` days
+(default :data:`DEFAULT_KEEP_DAYS`) are removed when a new browser session starts. Nothing here imports Streamlit.
 """
 
 from __future__ import annotations

@@ -25,6 +25,17 @@ CONNECT_TIMEOUT_S = 5.0
 SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx", "inproc")
 #: Seconds between two looks at the running tasks (and at a pending Ctrl-C).
 POLL_S = 0.2
+#: The dask settings of a local cluster's workers (docs/experiments.md, "Workers").
+#: ``MALLOC_TRIM_THRESHOLD_``: dask's nannies set it to 64 KiB before starting a worker, which
+#: also switches off glibc's adaptive mmap threshold, so every allocation above 128 KiB is an
+#: mmap and a munmap with fresh page faults: a 1-day NMPC run took 19-21 s in such a worker
+#: against 14 s in a plain process (and 19 s in a plain process with the variable set).
+#: ``profile``: the worker's statistical profiler samples the running task's stack every
+#: 10 ms under the GIL; the runs are profiled with ``benchmarks/`` scripts, not by dask.
+WORKER_CONFIG: dict[str, Any] = {
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    "distributed.worker.profile.enabled": False,
+}
 
 
 class SchedulerError(GhmpcError, RuntimeError):
@@ -108,7 +119,7 @@ def dask_client(scheduler: str | None = None, workers: int = 2, *, processes: bo
                 connect_timeout: float = CONNECT_TIMEOUT_S) -> Iterator[Any]:
     """A dask ``Client``: on ``scheduler`` (``tcp://HOST:PORT``) if given, else on a new
     ``LocalCluster`` of ``workers`` worker processes with one thread each, on 127.0.0.1 and
-    without a dashboard. The cluster is closed on exit, also on an exception or a Ctrl-C; an
+    without a dashboard, configured by :data:`WORKER_CONFIG`. The cluster is closed on exit, also on an exception or a Ctrl-C; an
     existing cluster is left running. A scheduler that does not answer within
     ``connect_timeout`` seconds is a :class:`SchedulerError`."""
     try:
@@ -138,16 +149,21 @@ def dask_client(scheduler: str | None = None, workers: int = 2, *, processes: bo
     if quiet:  # the scheduler and nannies run in this process and log every connection at INFO
         for name in ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.core"):
             logging.getLogger(name).setLevel(logging.WARNING)
-    with _workers_ignore_sigint():
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
-                               host="127.0.0.1", dashboard_address=":0",
-                               silence_logs=logging.ERROR)
-    client = Client(cluster)
-    try:
-        yield client
-    finally:
-        client.close()
-        cluster.close()
+    import dask
+
+    # set while the cluster lives: a worker started again after a crash or a restart reads
+    # the settings of this process then
+    with dask.config.set(WORKER_CONFIG):
+        with _workers_ignore_sigint():
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
+                                   host="127.0.0.1", dashboard_address=":0",
+                                   silence_logs=logging.ERROR)
+        client = Client(cluster)
+        try:
+            yield client
+        finally:
+            client.close()
+            cluster.close()
 
 
 def execute(tasks: Sequence[Task], *, workers: int = 2, scheduler: str | None = None,

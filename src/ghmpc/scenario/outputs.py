@@ -20,14 +20,16 @@ if TYPE_CHECKING:
     from ghmpc.scenario.run import ScenarioRun
 
 
-def write_outputs(run: ScenarioRun, out: Path) -> None:
-    """trajectory.parquet, kpis.json, scenario.json, report.md and PNG plots.
+def write_outputs(run: ScenarioRun, out: Path, *, plot: bool = True) -> None:
+    """trajectory.parquet, kpis.json, scenario.json, report.md and, with ``plot``, the PNG plot
+    (``trajectory.png``; the app draws its own charts and leaves it out: it is a second or more
+    of a run's wall time, matplotlib's import included).
 
     The trajectory and the KPIs are written to a temporary file and renamed, so a failed write
     (disk full) never leaves a truncated result; the error is a :class:`ResultWriteError`.
     """
     try:
-        _write_outputs(run, out)
+        _write_outputs(run, out, plot)
     except ResultWriteError:
         raise
     except OSError as exc:
@@ -46,9 +48,8 @@ def _replace_atomically(path: Path, write: Any) -> None:
         raise
 
 
-def _write_outputs(run: ScenarioRun, out: Path) -> None:
+def _write_outputs(run: ScenarioRun, out: Path, plot: bool) -> None:
     from ghmpc.control.kpi import kpi_table, limits_table, to_markdown
-    from ghmpc.plots import plot_trajectory
     from ghmpc.sim.simulator import TRAJECTORY_COLUMNS
 
     out.mkdir(parents=True, exist_ok=True)
@@ -64,8 +65,11 @@ def _write_outputs(run: ScenarioRun, out: Path) -> None:
     (out / "scenario.json").write_text(json.dumps(scenario, indent=2))
     s = run.settings
     flat = s.to_dict()
-    plot_trajectory(frame, out / "trajectory.png",
-                    f"{flat['controller']} — {run.weather.location.name} — {flat['variant']}")
+    if plot:
+        from ghmpc.plots import plot_trajectory
+
+        plot_trajectory(frame, out / "trajectory.png",
+                        f"{flat['controller']} — {run.weather.location.name} — {flat['variant']}")
     table = kpi_table(run.kpis)
     k = run.kpis
     sv = k.get("solver", {})
@@ -125,7 +129,7 @@ def _write_outputs(run: ScenarioRun, out: Path) -> None:
         lines.append(f"* {name}: {src}" + (f" ({kind})" if kind else ""))
     for note in run.weather.notes:
         lines.append(f"* note: {note}")
-    lines += ["", "![trajectory](trajectory.png)", ""]
+    lines += ["", "![trajectory](trajectory.png)", ""] if plot else [""]
     (out / "report.md").write_text("\n".join(lines))
 
 

@@ -47,9 +47,10 @@ def run_scenario(
     progress: Any = None,
     chunk_steps: int = 360,
     on_row: Any = None,
+    plot: bool = True,
 ) -> ScenarioRun:
     """Run one scenario; with ``out`` write trajectory.parquet, kpis.json, scenario.json,
-    report.md and the PNG (:func:`~ghmpc.scenario.outputs.write_outputs`).
+    report.md and, with ``plot``, the PNG (:func:`~ghmpc.scenario.outputs.write_outputs`).
 
     ``progress(done, total)`` and ``on_row(row)`` are called after each step
     (:func:`~ghmpc.control.closed_loop.run_closed_loop`); SIGINT/SIGTERM stop the run with
@@ -86,7 +87,7 @@ def run_scenario(
                         **forecast_error(inputs.forecaster, n, seen).to_dict()}
     run = ScenarioRun(s, model, weather, result, kpis, inputs.sources, build_s)
     if out is not None:
-        write_outputs(run, Path(out))
+        write_outputs(run, Path(out), plot=plot)
     return run
 
 
