@@ -120,3 +120,25 @@ def test_local_workers_keep_the_adaptive_malloc_and_run_unprofiled(monkeypatch):
         client.restart()
         assert set(client.run(_worker_settings).values()) == {(None, False)}
     assert "MALLOC_TRIM_THRESHOLD_" not in os.environ  # nor is this process's environment set
+
+
+def test_the_workers_config_file_says_what_the_local_clusters_use():
+    """examples/dask-workers.yaml (for workers started by hand) and WORKER_CONFIG agree."""
+    from pathlib import Path
+
+    from ghmpc.experiments.execution import WORKER_CONFIG
+
+    yaml = pytest.importorskip("yaml")  # comes with dask (the 'sweep' extra)
+
+    text = (Path(__file__).parents[2] / "examples" / "dask-workers.yaml").read_text()
+    flat: dict = {}
+
+    def walk(prefix: str, node: dict) -> None:
+        for key, value in node.items():
+            if isinstance(value, dict):
+                walk(f"{prefix}{key}.", value)
+            else:
+                flat[f"{prefix}{key}"] = value
+
+    walk("", yaml.safe_load(text))
+    assert flat == WORKER_CONFIG
