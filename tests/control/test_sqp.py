@@ -381,3 +381,24 @@ def test_soft_limit_slacks_are_the_sqps_elastic_controls(setting):
     rows, cols = mpc.solver._elastic
     assert rows.tolist() == list(range(lay.n_s))
     assert cols.tolist() == [lay.nz + j for j in range(lay.slacks.start, lay.slacks.stop)]
+
+
+def test_the_warm_hand_over_has_its_own_iteration_cap(setting, monkeypatch):
+    """The warm-started IPOPT stops at HANDOVER_MAX_ITER (here 1), and IPOPT from the shifted
+    guess, with the settings' cap, then solves the step."""
+    from dataclasses import replace
+
+    from ghmpc.control.nmpc import solvers
+
+    monkeypatch.setattr(solvers, "HANDOVER_MAX_ITER", 1)
+    model, D, x0 = setting
+    mpc = _mpc(model, "hpipm")
+    mpc.reset(x0, np.zeros(4))
+    mpc.decide(0, x0, _forecast(D, 0))
+    mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)  # the SQP hands the step over
+    dec = mpc.decide(1, x0, _forecast(D, 1))
+    warm = mpc._ipopt_handover.stats()
+    assert warm["iter_count"] == 1 and warm["return_status"] == "Maximum_Iterations_Exceeded"
+    assert "warm IPOPT: Maximum_Iterations_Exceeded" in dec.status
+    assert 1 < mpc._ipopt.stats()["iter_count"] <= mpc.settings.max_iter
+    assert dec.converged and not dec.fallback

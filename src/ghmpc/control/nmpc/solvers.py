@@ -21,14 +21,24 @@ def ipopt_warm_options() -> dict[str, object]:
     return {"bound_push": 1e-4, "bound_frac": 1e-4}
 
 
+#: Iterations of the warm-started IPOPT that takes over from the SQP (the start from the
+#: shifted guess that follows a failure keeps ``MPCSettings.max_iter``). In two 5-day faithful
+#: runs at 500 g/m2 (with and without the CO2 cost), 266 of its 401 solves converged, 260 of
+#: them within 16 iterations and 6 within 30-53; the other 135 ran to the cap of 80, about
+#: 0.4 s each beyond 25 iterations (a start near the solution at a tiny barrier parameter that
+#: is not converging soon is trapped).
+HANDOVER_MAX_ITER = 25
+
+
 def ipopt_handover_options() -> dict[str, object]:
     """IPOPT taking over a step the structured SQP did not converge, from the SQP's nearly
     feasible iterate and its multipliers: a small barrier parameter and bound pushes, so that
     it does not move away from that point first (4-6 iterations where the start from the
-    shifted guess took 7-9, over one day, measured)."""
+    shifted guess took 7-9, over one day, measured), and at most
+    :data:`HANDOVER_MAX_ITER` iterations."""
     return {"warm_start_init_point": "yes", "mu_init": 1e-5, "warm_start_bound_push": 1e-6,
             "warm_start_bound_frac": 1e-6, "warm_start_mult_bound_push": 1e-6,
-            "warm_start_slack_bound_push": 1e-6}
+            "warm_start_slack_bound_push": 1e-6, "max_iter": HANDOVER_MAX_ITER}
 
 
 def ipopt_options(st: MPCSettings) -> dict[str, object]:
