@@ -402,3 +402,21 @@ def test_the_warm_hand_over_has_its_own_iteration_cap(setting, monkeypatch):
     assert "warm IPOPT: Maximum_Iterations_Exceeded" in dec.status
     assert 1 < mpc._ipopt.stats()["iter_count"] <= mpc.settings.max_iter
     assert dec.converged and not dec.fallback
+
+
+def test_the_hand_over_ipopt_is_built_on_first_use_and_not_expanded(setting):
+    """The cold start's IPOPT solves the expanded SX problem; the warm hand-over is built
+    when the SQP first hands a step over, on the MX problem (cheap to build)."""
+    from dataclasses import replace
+
+    model, D, x0 = setting
+    mpc = _mpc(model, "hpipm")
+    mpc.reset(x0, np.zeros(4))
+    mpc.decide(0, x0, _forecast(D, 0))
+    assert mpc._ipopt is not None and mpc._ipopt_handover is None
+    assert mpc._ipopt.get_function("nlp_f").class_name() == "SXFunction"
+    mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)  # the SQP hands the step over
+    dec = mpc.decide(1, x0, _forecast(D, 1))
+    assert "IPOPT after SQP" in dec.status and dec.converged
+    assert mpc._ipopt_handover.get_function("nlp_f").class_name() == "MXFunction"
+    assert mpc._ipopt_handover.get_function("nlp_g").class_name() == "MXFunction"

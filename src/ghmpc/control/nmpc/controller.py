@@ -262,11 +262,12 @@ class EconomicMPC:
                 lbw[ws], ubw[ws] = lo, hi
         self._lbw, self._ubw = lbw, ubw
 
-    def _make_nlpsol(self, st: MPCSettings) -> tuple[object, str]:
+    def _make_nlpsol(self, st: MPCSettings, expand: bool = True) -> tuple[object, str]:
         """A CasADi ``nlpsol`` of the NLP (IPOPT, fatrop or sqpmethod) and the note on how
-        its derivatives are evaluated."""
+        its derivatives are evaluated; ``expand=False`` keeps the objective and constraints
+        as the MX graph of the mapped stage (see :meth:`_ipopt_solver`)."""
         hz, nlp, opts, eq, stage, terminal, n, nz, nw, n_coll = self._nlp_parts
-        opts = dict(opts)
+        opts = {**opts, "expand": bool(opts.get("expand", True)) and expand}
         note = "expanded SX, interpreted"
         jit = st.compiled
         stagewise = st.derivatives == "stagewise" or (st.derivatives is None and jit)
@@ -286,7 +287,13 @@ class EconomicMPC:
     def _ipopt_solver(self, handover: bool = False) -> object:
         """IPOPT on the same NLP (built on first use by the fast path); ``handover``: the one
         warm-started from the SQP's iterate and multipliers
-        (:func:`~ghmpc.control.nmpc.solvers.ipopt_handover_options`)."""
+        (:func:`~ghmpc.control.nmpc.solvers.ipopt_handover_options`).
+
+        The hand-over's objective and constraints are not expanded to SX: expanding them
+        cost 0.43-0.47 s of its build and 0.45 s more of its first solve, against 0.05 s to
+        build it unexpanded, whose solves are 10-15 % slower (the 4-16 iterations of a
+        hand-over; measured on the 1-day default). The start and fallback IPOPT, whose cold
+        solves run longer, keep the expanded problem."""
         if handover:
             if self._ipopt_handover is None:
                 from dataclasses import replace
@@ -296,7 +303,7 @@ class EconomicMPC:
                 st = replace(self.settings, solver="ipopt",
                              solver_options={**ipopt_handover_options(),
                                              **self.settings.solver_options})
-                self._ipopt_handover, _ = self._make_nlpsol(st)
+                self._ipopt_handover, _ = self._make_nlpsol(st, expand=False)
             return self._ipopt_handover
         if self._ipopt is None:
             from dataclasses import replace
@@ -380,9 +387,6 @@ class EconomicMPC:
             sol, status, iters, ok = self._solve(args, self._ipopt_solver())
             status = f"{status} (IPOPT start)"
             self.stats["ipopt_starts"] = self.stats.get("ipopt_starts", 0) + 1
-            # the IPOPT that takes over unconverged SQP steps, built now with the start: built
-            # on its first use, it added 0.4-0.7 s to that step (measured)
-            self._ipopt_solver(handover=True)
         else:
             sol, status, iters, ok = self._solve(args)
             if fast and not ok:
