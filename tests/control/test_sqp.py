@@ -404,19 +404,30 @@ def test_the_warm_hand_over_has_its_own_iteration_cap(setting, monkeypatch):
     assert dec.converged and not dec.fallback
 
 
-def test_the_hand_over_ipopt_is_built_on_first_use_and_not_expanded(setting):
-    """The cold start's IPOPT solves the expanded SX problem; the warm hand-over is built
-    when the SQP first hands a step over, on the MX problem (cheap to build)."""
+def test_ipopt_instances_are_built_on_first_use_and_only_the_fallback_expanded(setting):
+    """The cold start's IPOPT and the warm hand-over solve the MX problem (cheap to build);
+    the fallback from the shifted guess, built when first needed, the expanded SX one."""
     from dataclasses import replace
 
     model, D, x0 = setting
     mpc = _mpc(model, "hpipm")
     mpc.reset(x0, np.zeros(4))
     mpc.decide(0, x0, _forecast(D, 0))
-    assert mpc._ipopt is not None and mpc._ipopt_handover is None
-    assert mpc._ipopt.get_function("nlp_f").class_name() == "SXFunction"
+    assert mpc._ipopt_start is not None and mpc._ipopt_handover is None and mpc._ipopt is None
+    assert mpc._ipopt_start.get_function("nlp_f").class_name() == "MXFunction"
     mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)  # the SQP hands the step over
+    real = mpc._solve
+
+    def fail_warm(args, solver=None):
+        if solver is not None and solver is mpc._ipopt_handover:
+            return None, "Restoration_Failed", 3, False
+        return real(args, solver)
+
+    mpc._solve = fail_warm  # type: ignore[method-assign]
     dec = mpc.decide(1, x0, _forecast(D, 1))
     assert "IPOPT after SQP" in dec.status and dec.converged
-    assert mpc._ipopt_handover.get_function("nlp_f").class_name() == "MXFunction"
-    assert mpc._ipopt_handover.get_function("nlp_g").class_name() == "MXFunction"
+    for solver in (mpc._ipopt_handover,):
+        assert solver.get_function("nlp_f").class_name() == "MXFunction"
+        assert solver.get_function("nlp_g").class_name() == "MXFunction"
+    assert mpc._ipopt.get_function("nlp_f").class_name() == "SXFunction"
+    assert mpc._ipopt.get_function("nlp_g").class_name() == "SXFunction"

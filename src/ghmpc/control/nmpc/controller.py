@@ -222,6 +222,7 @@ class EconomicMPC:
         #: IPOPT on the same NLP: the solver itself, or (fast path) the converged start and
         #: fallback of the structured SQP, built on first use
         self._ipopt: object | None = None
+        self._ipopt_start: object | None = None
         self._ipopt_handover: object | None = None
         if st.solver == "hpipm":
             self.solver, solver_note = make_solver(st, nlp, opts, eq, stage, terminal, n, nz,
@@ -284,20 +285,21 @@ class EconomicMPC:
         solver, _ = make_solver(st, nlp, opts, eq, stage, terminal, n, nz, nw, n_coll)
         return solver, note
 
-    def _ipopt_solver(self, handover: bool = False) -> object:
-        """IPOPT on the same NLP (built on first use by the fast path); ``handover``: the one
-        warm-started from the SQP's iterate and multipliers
-        (:func:`~ghmpc.control.nmpc.solvers.ipopt_handover_options`).
+    def _ipopt_solver(self, kind: str = "fallback") -> object:
+        """IPOPT on the same NLP, built on first use by the fast path: ``start`` solves its
+        cold start, ``handover`` is warm-started from the SQP's iterate and multipliers
+        (:func:`~ghmpc.control.nmpc.solvers.ipopt_handover_options`), ``fallback`` starts from
+        the shifted or the initial guess (and is the solver itself when IPOPT is).
 
-        The hand-over's objective and constraints are not expanded to SX: expanding them
-        cost 0.43-0.47 s of its build and 0.45 s more of its first solve, against 0.05 s to
-        build it unexpanded, whose solves are 10-15 % slower (the 4-16 iterations of a
-        hand-over; measured on the 1-day default). The start and fallback IPOPT, whose cold
-        solves run longer, keep the expanded problem."""
-        if handover:
+        Only the fallback's objective and constraints are expanded to SX. Expanding cost
+        0.43-0.47 s of a build and 0.45 s more of the first solve, against 0.05 s to build the
+        MX problem, whose solves are 10-15 % slower (measured on the 1-day default): paid
+        once for the fallback, whose cold solves run to 80 iterations in long runs, but not
+        for the one cold start or the 4-16 iterations of a hand-over."""
+        from dataclasses import replace
+
+        if kind == "handover":
             if self._ipopt_handover is None:
-                from dataclasses import replace
-
                 from ghmpc.control.nmpc.solvers import ipopt_handover_options
 
                 st = replace(self.settings, solver="ipopt",
@@ -305,11 +307,16 @@ class EconomicMPC:
                                              **self.settings.solver_options})
                 self._ipopt_handover, _ = self._make_nlpsol(st, expand=False)
             return self._ipopt_handover
+        if kind == "start":
+            if self._ipopt_start is None:
+                self._ipopt_start, note = self._make_nlpsol(
+                    replace(self.settings, solver="ipopt"), expand=False)
+                self.derivatives += f"; IPOPT start and fallback: {note}"
+            return self._ipopt_start
+        if kind != "fallback":
+            raise ValueError(f"unknown IPOPT instance {kind!r}")
         if self._ipopt is None:
-            from dataclasses import replace
-
-            self._ipopt, note = self._make_nlpsol(replace(self.settings, solver="ipopt"))
-            self.derivatives += f"; IPOPT start and fallback: {note}"
+            self._ipopt, _ = self._make_nlpsol(replace(self.settings, solver="ipopt"))
         return self._ipopt
 
     # ------------------------------------------------------------------ controller protocol
@@ -384,7 +391,7 @@ class EconomicMPC:
         fast = self.settings.solver == "hpipm"
         if fast and self._warm is None:
             # the structured SQP starts from a converged IPOPT solve (and its multipliers)
-            sol, status, iters, ok = self._solve(args, self._ipopt_solver())
+            sol, status, iters, ok = self._solve(args, self._ipopt_solver("start"))
             status = f"{status} (IPOPT start)"
             self.stats["ipopt_starts"] = self.stats.get("ipopt_starts", 0) + 1
         else:
@@ -443,7 +450,7 @@ class EconomicMPC:
         if near and sol is not None and np.all(np.isfinite(np.asarray(sol["x"]))):
             warm = {**args, "x0": np.asarray(sol["x"]), "lam_x0": np.asarray(sol["lam_x"]),
                     "lam_g0": np.asarray(sol["lam_g"])}
-            sol, how, iters, ok = self._solve(warm, self._ipopt_solver(handover=True))
+            sol, how, iters, ok = self._solve(warm, self._ipopt_solver("handover"))
             if ok:
                 return sol, f"{how} (IPOPT after SQP: {status})", iters, ok
             status = f"{status}; warm IPOPT: {how}"
