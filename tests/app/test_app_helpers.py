@@ -369,7 +369,7 @@ def test_run_milestones_are_functions_of_the_run():
 
     names = {fn.__name__ for fn, _ in layers.run_milestones()}
     assert names == {"prepare_weather", "economic_series", "make_controller",
-                     "compile_functions", "run_closed_loop"}
+                     "_start_cc", "run_closed_loop"}
     # the closed loop comes last: the tracer ends there
     assert layers.run_milestones()[-1][0].__name__ == "run_closed_loop"
     # run_scenario and the scenario preparation it shares with the environment

@@ -103,6 +103,29 @@ def test_compiled_library_is_cached(tmp_path, monkeypatch):
     assert float(out2[0]([1.0, 2.0])) == 5.0
 
 
+def test_compilations_run_in_the_background_side_by_side(tmp_path, monkeypatch):
+    """Two compilations started one after the other both have cc running before either is
+    waited for; each loads its own library, and a cached one starts no compiler."""
+    from ghmpc.control.codegen import start_compile
+
+    monkeypatch.setenv("GHMPC_CACHE_DIR", str(tmp_path))
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("ghmpc_test_a", [x], [ca.sumsqr(x)])
+    g = ca.Function("ghmpc_test_b", [x], [ca.sum1(x) * 3])
+    a, b = start_compile([f], "bg_a"), start_compile([g], "bg_b")
+    if a.cc is None:
+        pytest.skip("no C compiler here")
+    assert a._proc is not None and b._proc is not None  # both started, neither waited for
+    (fa,), note_a = a.result()
+    (gb,), note_b = b.result()
+    assert note_a.startswith("compiled (bg_a-") and note_b.startswith("compiled (bg_b-")
+    assert float(fa([3.0, 4.0])) == 25.0 and float(gb([1.0, 2.0])) == 9.0
+    assert a.result() is a.result()  # computed once
+    again = start_compile([f], "bg_a")
+    assert again._proc is None and again.result()[1] == note_a
+    assert not list(cache_dir().glob("*.tmp"))
+
+
 def test_no_compiler_falls_back_to_interpreted(monkeypatch):
     monkeypatch.setattr("ghmpc.control.codegen.find_compiler", lambda: None)
     x = ca.SX.sym("x")

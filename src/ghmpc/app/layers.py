@@ -311,7 +311,7 @@ def run_milestones() -> tuple[tuple[Callable[..., Any], str], ...]:
         (weather.prepare_weather, "loading the weather"),
         (scenario_build.economic_series, "loading prices and carbon intensity"),
         (scenario_build.make_controller, "building the controller"),
-        (codegen.compile_functions,
+        (codegen.Compilation._start_cc,
          "compiling the controller's derivatives (C compiler; cached for later runs)"),
         (closed_loop.run_closed_loop, "first step (the MPC's first optimisation is the slowest)"),
     )

@@ -42,44 +42,117 @@ def find_compiler() -> str | None:
     return None
 
 
-def compile_functions(funcs: list[ca.Function], name: str) -> tuple[list[ca.Function], str]:
-    """Compiled equivalents of ``funcs`` (same names and signatures) and a one-line note.
+class Compilation:
+    """The compiled equivalents of ``funcs`` (same names and signatures), compiled in the
+    background: the C is generated now and, unless the library is cached, ``cc`` starts as a
+    child process; :meth:`result` waits for it and loads the library. Two compilations started
+    one after the other run side by side (the fast path's two libraries took 12.9 and 7.9 s
+    of ``cc`` one after the other on a fresh machine), and this process goes on meanwhile
+    (numba's kernels compile in it)."""
 
-    Returns the input Functions unchanged when no compiler is available or compiling fails;
-    the note then says why, for the run's log and report.
-    """
-    cc = find_compiler()
-    if cc is None:
-        return funcs, "interpreted (no C compiler found; set CC)"
-    with tempfile.TemporaryDirectory(prefix="ghmpc-cg-") as tmp:
+    def __init__(self, funcs: list[ca.Function], name: str) -> None:
+        self.funcs, self.name = funcs, name
+        self._result: tuple[list[ca.Function], str] | None = None
+        self._proc: subprocess.Popen[str] | None = None
+        self._tmp: tempfile.TemporaryDirectory[str] | None = None
+        self.cc = find_compiler()
+        if self.cc is None:
+            self._result = (funcs, "interpreted (no C compiler found; set CC)")
+            return
+        self._tmp = tempfile.TemporaryDirectory(prefix="ghmpc-cg-")
         gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         for f in funcs:
             gen.add(f)
-        gen.generate(tmp + os.sep)
-        src = Path(tmp) / f"{name}.c"
-        code = src.read_bytes()
-        key = hashlib.sha256(code + " ".join((cc,) + FLAGS).encode()).hexdigest()[:20]
+        gen.generate(self._tmp.name + os.sep)
+        self.src = Path(self._tmp.name) / f"{name}.c"
+        key = hashlib.sha256(self.src.read_bytes() + " ".join((self.cc,) + FLAGS).encode()
+                             ).hexdigest()[:20]
         folder = cache_dir()
         try:
             folder.mkdir(parents=True, exist_ok=True)
         except OSError:  # an unwritable home: a per-user temporary cache instead
             folder = Path(tempfile.gettempdir()) / f"ghmpc-codegen-{os.getuid()}"
             folder.mkdir(parents=True, exist_ok=True)
-        target = folder / f"{name}-{key}.so"
+        self.target = folder / f"{name}-{key}.so"
+        self._part = self.target.with_suffix(f".{os.getpid()}.{id(self)}.tmp")
+        if not self.target.exists():
+            self._start_cc()
+
+    def _start_cc(self) -> None:
+        """Start ``cc`` on the generated C (called only when the library is not cached: the
+        app shows a phase when it is entered)."""
+        assert self.cc is not None
+        try:
+            self._proc = subprocess.Popen(
+                [self.cc, *FLAGS, str(self.src), "-o", str(self._part), "-lm"],
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        except OSError:
+            self._proc = None  # compiled in the foreground by result(), which reports it
+
+    def _wait(self) -> str:
+        """The background compile's error text, or "" (also when there was none to wait for)."""
+        proc, self._proc = self._proc, None
+        if proc is None:
+            return ""
+        try:
+            _, err = proc.communicate(timeout=600)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
+            self._part.unlink(missing_ok=True)
+            return f"{self.cc} took more than 600 s"
+        if proc.returncode != 0:
+            self._part.unlink(missing_ok=True)
+            return err.strip() or f"{self.cc} exited with {proc.returncode}"
+        try:
+            os.replace(self._part, self.target)
+        except OSError as exc:
+            return str(exc)
+        return ""
+
+    def result(self) -> tuple[list[ca.Function], str]:
+        """The compiled Functions and a one-line note, or the input Functions unchanged when
+        compiling or loading failed (the note then says why); computed once."""
+        if self._result is None:
+            try:
+                self._result = self._load(self._wait())
+            finally:
+                if self._tmp is not None:
+                    self._tmp.cleanup()
+        return self._result
+
+    def _load(self, failed: str) -> tuple[list[ca.Function], str]:
+        assert self.cc is not None
         error = ""
         for _attempt in (1, 2):  # a damaged library in the cache is built again once
-            failed = "" if target.exists() else _compile(cc, src, target)
+            if not failed and not self.target.exists():
+                failed = _compile(self.cc, self.src, self.target)
             if failed:
-                log.warning("compiling %s failed, using interpreted functions: %s", name,
+                log.warning("compiling %s failed, using interpreted functions: %s", self.name,
                             failed[:300])
-                return funcs, f"interpreted (compiling failed: {failed[:120]})"
+                return self.funcs, f"interpreted (compiling failed: {failed[:120]})"
             try:
-                return [ca.external(f.name(), str(target)) for f in funcs], \
-                    f"compiled ({target.name})"
+                return [ca.external(f.name(), str(self.target)) for f in self.funcs], \
+                    f"compiled ({self.target.name})"
             except RuntimeError as exc:
-                target.unlink(missing_ok=True)
+                self.target.unlink(missing_ok=True)
                 error = str(exc)
-        return funcs, f"interpreted (loading failed: {error[:120]})"
+        return self.funcs, f"interpreted (loading failed: {error[:120]})"
+
+
+def start_compile(funcs: list[ca.Function], name: str) -> Compilation:
+    """Start compiling ``funcs`` (see :class:`Compilation`); ``.result()`` gives what
+    :func:`compile_functions` returns."""
+    return Compilation(funcs, name)
+
+
+def compile_functions(funcs: list[ca.Function], name: str) -> tuple[list[ca.Function], str]:
+    """Compiled equivalents of ``funcs`` (same names and signatures) and a one-line note.
+
+    Returns the input Functions unchanged when no compiler is available or compiling fails;
+    the note then says why, for the run's log and report.
+    """
+    return start_compile(funcs, name).result()
 
 
 def _compile(cc: str, src: Path, target: Path) -> str:
@@ -95,4 +168,4 @@ def _compile(cc: str, src: Path, target: Path) -> str:
     return ""
 
 
-__all__ = ["cache_dir", "compile_functions", "find_compiler"]
+__all__ = ["Compilation", "cache_dir", "compile_functions", "find_compiler", "start_compile"]

@@ -137,8 +137,10 @@ class StructuredSQP:
     n_alg
         Dependent variables at the end of ``w_k`` (collocation states; 0 for shooting).
     compile
-        ``compile(functions, name) -> (functions, note)`` (e.g.
-        :func:`ghmpc.control.codegen.compile_functions`), or None for interpreted evaluation.
+        ``compile(functions, name)`` returning an object whose ``result()`` is
+        ``(functions, note)`` (e.g. :func:`ghmpc.control.codegen.start_compile`, which
+        compiles in the background while the QP is set up and numba's kernels load), or None
+        for interpreted evaluation.
     """
 
     def __init__(self, stage: ca.Function, terminal: ca.Function | None, n: int, nz: int,
@@ -180,11 +182,7 @@ class StructuredSQP:
                                      [t, ca.densify(ca.gradient(t, zt)),
                                       ca.densify(ca.hessian(t, zt)[0])]))
         self.note = "interpreted SX"
-        if compile is not None:
-            funcs, self.note = compile(funcs, "nempc_sqp")
-        self._stage_map = _Buffered(funcs[0].map(n))
-        self._hess_map = _Buffered(funcs[1].map(n))
-        self._terminal = _Buffered(funcs[2]) if terminal is not None else None
+        compiling = compile(funcs, "nempc_sqp") if compile is not None else None
         self._n_d = n_d
         blk = nz + nw
         self._blk = blk
@@ -195,9 +193,14 @@ class StructuredSQP:
                                      + [np.arange(n * blk, n * blk + nz)])
         self._build_qp()
         self._stats: dict[str, object] = {}
-        # numba's machine code loaded now (compiled on the first use on a machine): it cost
-        # the first step 0.2 s otherwise (measured)
+        # numba's machine code loaded now (compiled on the first use on a machine, while the
+        # C compiler runs): it cost the first step 0.2 s otherwise (measured)
         kernels.warm()
+        if compiling is not None:
+            funcs, self.note = compiling.result()
+        self._stage_map = _Buffered(funcs[0].map(n))
+        self._hess_map = _Buffered(funcs[1].map(n))
+        self._terminal = _Buffered(funcs[2]) if terminal is not None else None
 
     # ------------------------------------------------------------------ QP structure
     def _build_qp(self) -> None:

@@ -212,9 +212,10 @@ class EconomicMPC:
         self._lbg = np.array(lbg)
         self._ubg = np.array(ubg)
         opts: dict[str, object] = {"print_time": False}
-        # the objective and constraints are always the expanded SX problem (the fastest
-        # interpreted evaluation, and the solver may differentiate them for its final
-        # multipliers; fatrop detects the stage structure on it)
+        # the objective and constraints are the expanded SX problem (the fastest interpreted
+        # evaluation, and the solver may differentiate them for its final multipliers; fatrop
+        # detects the stage structure on it), but for the fast path's IPOPT start and
+        # hand-over (:meth:`_ipopt_solver`)
         nlp = hz.plain(stage, terminal)
         opts["expand"] = True
         self._ng = nlp["g"].shape[0]
@@ -224,6 +225,14 @@ class EconomicMPC:
         self._ipopt: object | None = None
         self._ipopt_start: object | None = None
         self._ipopt_handover: object | None = None
+        #: the fast path's IPOPT derivatives, compiled in the background while the SQP's own
+        #: compile and numba's run (on a fresh machine, 8 s of cc that came after 13 s)
+        self._stage_compilation: Any = None
+        if st.solver == "hpipm" and st.compiled and st.derivatives in (None, "stagewise"):
+            from ghmpc.control.codegen import start_compile
+
+            self._stage_compilation = start_compile(
+                hz.stage_derivative_functions(stage, terminal), "nempc_stage")
         if st.solver == "hpipm":
             self.solver, solver_note = make_solver(st, nlp, opts, eq, stage, terminal, n, nz,
                                                    nw, n_coll)
@@ -273,7 +282,8 @@ class EconomicMPC:
         jit = st.compiled
         stagewise = st.derivatives == "stagewise" or (st.derivatives is None and jit)
         if stagewise and st.solver != "fatrop":
-            fns, how = hz.stagewise_derivatives(stage, terminal, jit)
+            fns, how = hz.stagewise_derivatives(stage, terminal, jit,
+                                                compiled=self._stage_compilation)
             if st.derivatives is None and how.startswith("stage-wise, interpreted"):
                 # compiling failed: interpreted stage maps are slower than the expanded SX
                 # derivatives (107 against 71 ms per solve, measured), so keep those

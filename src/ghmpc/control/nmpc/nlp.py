@@ -4,6 +4,7 @@ its exact derivatives assembled from one stage's (docs/control.md, "Speed")."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -106,21 +107,13 @@ class HorizonNLP:
             J = J + terminal(zN, p_d[:, n])
         return {"x": W, "p": P, "f": J, "g": ca.vec(Gm)}
 
-    def stagewise_derivatives(self, stage: ca.Function, terminal: ca.Function | None, jit: bool
-                              ) -> tuple[dict[str, ca.Function], str]:
-        """The NLP's exact derivatives, written per stage and assembled.
-
-        Stage k's constraints and cost depend only on ``y_k = [z_k, w_k, z_{k+1}]``, a
-        contiguous slice of the decision vector. The gradient, constraint Jacobian and
-        Lagrangian Hessian of one stage are SX Functions (compiled to C with ``jit``), mapped
-        over the horizon; constant 0/1 matrices scatter their nonzeros into the NLP's sparse
-        matrices (the overlapping ``z_{k+1}`` blocks of the Hessian add up). Evaluating them
-        costs a fraction of differentiating the mapped MX graph (measured in
-        ``benchmarks/bench_mpc.py``), and their C is one stage, not N inlined copies.
-        """
-        lay, W, P, p_d = self.layout, self.W, self.P, self.p_d
-        p_price, p_ci = self.p_price, self.p_ci
-        n, nz, blk = lay.n, lay.nz, lay.nz + lay.nw_stage
+    def stage_derivative_functions(self, stage: ca.Function, terminal: ca.Function | None
+                                   ) -> list[ca.Function]:
+        """One stage's objective value and gradient, constraints and Jacobian, and Lagrangian
+        Hessian (and the terminal's), as SX Functions of ``y_k = [z_k, w_k, z_{k+1}]``: what
+        :meth:`stagewise_derivatives` maps over the horizon (and compiles)."""
+        lay = self.layout
+        nz, blk = lay.nz, lay.nz + lay.nw_stage
         ny = blk + nz
         ng = stage.size1_out(0)
         ys = ca.SX.sym("y", ny)
@@ -143,12 +136,38 @@ class HorizonNLP:
             funcs += [ca.Function("ghmpc_term", [zt, dt_], [t_s, ca.densify(ca.gradient(t_s, zt))]),
                       ca.Function("ghmpc_term_hess", [zt, dt_, sig],
                                   [ca.triu(ca.hessian(sig * t_s, zt)[0])])]
-        note = "stage-wise, interpreted SX"
-        if jit:
-            from ghmpc.control.codegen import compile_functions
+        return funcs
 
-            funcs, how = compile_functions(funcs, "nempc_stage")
+    def stagewise_derivatives(self, stage: ca.Function, terminal: ca.Function | None, jit: bool,
+                              compiled: Any = None) -> tuple[dict[str, ca.Function], str]:
+        """The NLP's exact derivatives, written per stage and assembled.
+
+        Stage k's constraints and cost depend only on ``y_k = [z_k, w_k, z_{k+1}]``, a
+        contiguous slice of the decision vector. The gradient, constraint Jacobian and
+        Lagrangian Hessian of one stage are SX Functions (compiled to C with ``jit``, or
+        taken from ``compiled``, a :class:`ghmpc.control.codegen.Compilation` of
+        :meth:`stage_derivative_functions` started earlier), mapped over the horizon;
+        constant 0/1 matrices scatter their nonzeros into the NLP's sparse matrices (the
+        overlapping ``z_{k+1}`` blocks of the Hessian add up). Evaluating them costs a
+        fraction of differentiating the mapped MX graph (measured in
+        ``benchmarks/bench_mpc.py``), and their C is one stage, not N inlined copies.
+        """
+        lay, W, P, p_d = self.layout, self.W, self.P, self.p_d
+        p_price, p_ci = self.p_price, self.p_ci
+        n, nz, blk = lay.n, lay.nz, lay.nz + lay.nw_stage
+        ny = blk + nz
+        ng = stage.size1_out(0)
+        note = "stage-wise, interpreted SX"
+        if compiled is not None:
+            funcs, how = compiled.result()
             note = f"stage-wise, {how}"
+        else:
+            funcs = self.stage_derivative_functions(stage, terminal)
+            if jit:
+                from ghmpc.control.codegen import compile_functions
+
+                funcs, how = compile_functions(funcs, "nempc_stage")
+                note = f"stage-wise, {how}"
         f_grad, f_jac, f_hess = funcs[:3]
 
         # y_k for all stages: one gather of the decision vector

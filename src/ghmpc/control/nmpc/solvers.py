@@ -76,13 +76,13 @@ def make_solver(st: MPCSettings, nlp: dict[str, Any], opts: dict[str, Any],
     """The solver object (a CasADi ``nlpsol``, or the structured SQP with the same call
     signature) and, for the SQP, the note on how its stage functions are evaluated."""
     if st.solver == "hpipm":
-        from ghmpc.control.codegen import compile_functions
+        from ghmpc.control.codegen import start_compile
         from ghmpc.control.sqp import SQPOptions, StructuredSQP
 
         sqp = StructuredSQP(stage, terminal, n, nz, nw,
                             SQPOptions(tol_pr=st.tol, tol_du=st.tol,
                                        max_iter=min(st.max_iter, SQP_MAX_ITER)),
-                            compile=compile_functions if st.compiled else None, n_alg=n_alg)
+                            compile=start_compile if st.compiled else None, n_alg=n_alg)
         return sqp, f"stage-wise SQP + HPIPM, {sqp.note}"
     if st.solver == "ipopt":
         opts = {**opts, "ipopt": ipopt_options(st)}
