@@ -8,7 +8,7 @@ average before and after, and a table of the targets against the configurations 
 the same run with their ratio to the IPOPT reference (``ref30``: IPOPT, collocation, the
 default settings) to benchmarks/results/mpc.json.
 
-Run: .venv/bin/python benchmarks/bench_mpc.py [--steps 240] [--configs ref30,default60,sqp30jit]
+Run: .venv/bin/python benchmarks/bench_mpc.py [--steps 240] [--configs fast30,ref30,fast60,ref60]
 """
 
 from __future__ import annotations
@@ -182,7 +182,7 @@ def against_targets(runs: dict[str, dict]) -> dict[str, object]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=240)
-    ap.add_argument("--configs", default="ref30,default60,sqp30jit")
+    ap.add_argument("--configs", default="fast30,ref30,fast60,ref60")
     args = ap.parse_args()
     results = {}
     for name in args.configs.split(","):
