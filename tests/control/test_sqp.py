@@ -431,3 +431,24 @@ def test_ipopt_instances_are_built_on_first_use_and_only_the_fallback_expanded(s
         assert solver.get_function("nlp_g").class_name() == "MXFunction"
     assert mpc._ipopt.get_function("nlp_f").class_name() == "SXFunction"
     assert mpc._ipopt.get_function("nlp_g").class_name() == "SXFunction"
+
+
+def test_fallback_warnings_are_the_first_few_and_every_100th(setting, caplog):
+    """A run with many failed steps warns for the first FALLBACK_WARNINGS and then every
+    100th; each one still holds the input and counts in the controller's stats."""
+    import logging
+
+    from ghmpc.control.nmpc import controller as ctl
+
+    model, D, x0 = setting
+    mpc = _mpc(model, "hpipm")
+    mpc.reset(x0, np.full(4, 20.0))
+    with caplog.at_level(logging.WARNING, logger=ctl.__name__):
+        decisions = [mpc._fallback(k, "Restoration_Failed", 0.0, 0.0, 0) for k in range(250)]
+    warned = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warned) == ctl.FALLBACK_WARNINGS + 2  # and fallbacks 100 and 200
+    assert "step 0:" in warned[0] and "the last input held (fallback 1 of this run)" in warned[0]
+    assert "the first 5 and every 100th are shown" in warned[ctl.FALLBACK_WARNINGS - 1]
+    assert "step 99:" in warned[-2] and "step 199:" in warned[-1]
+    assert mpc.stats["fallbacks"] == 250 and all(d.fallback for d in decisions)
+    np.testing.assert_allclose(decisions[-1].u, np.full(4, 20.0))

@@ -50,6 +50,10 @@ from ghmpc.model.model import IX, N_D, N_U, N_X, GreenhouseModel
 
 log = logging.getLogger(__name__)
 
+#: Fallback steps of a run logged as warnings before only every 100th is (the others at
+#: DEBUG; all are in the trajectory's ``solver_status`` and the report's status counts).
+FALLBACK_WARNINGS = 5
+
 
 @dataclass
 class EconomicMPC:
@@ -579,7 +583,15 @@ class EconomicMPC:
             # step infeasible under a rate limit)
             u = np.clip(self._u_prev, self.u_min, self.u_max)
         u[self._inactive] = 0.0
-        log.warning("MPC step %d: solver status %r; applying the shifted previous plan", k, status)
+        n = self.stats["fallbacks"]
+        what = "the shifted previous plan" if self._warm is not None else "the last input held"
+        # the first few and then every 100th: a hard 15-day run has hundreds, each one in the
+        # trajectory's solver_status and counted in the report
+        level = logging.WARNING if n <= FALLBACK_WARNINGS or n % 100 == 0 else logging.DEBUG
+        log.log(level, "MPC step %d: solver status %r; applying %s (fallback %d of this run%s)",
+                k, status, what, n,
+                f"; the first {FALLBACK_WARNINGS} and every 100th are shown"
+                if n == FALLBACK_WARNINGS else "")
         self._u_prev = u.copy()
         return Decision(u=u, status=status, converged=False, solve_time_s=wall, cpu_time_s=cpu,
                         iterations=iters, fallback=True)
