@@ -35,6 +35,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_mpc.py
 	$(PY) benchmarks/bench_env.py
 	$(PY) benchmarks/bench_runs.py
+	$(PY) benchmarks/bench_startup.py
 
 ## app: the educational web app (Streamlit), headless on http://localhost:8501
 app: $(STAMP)

@@ -7,6 +7,8 @@ the controller must decide the same as without ``jit``.
 
 from __future__ import annotations
 
+import time
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -124,6 +126,25 @@ def test_compilations_run_in_the_background_side_by_side(tmp_path, monkeypatch):
     again = start_compile([f], "bg_a")
     assert again._proc is None and again.result()[1] == note_a
     assert not list(cache_dir().glob("*.tmp"))
+
+
+def test_a_compilation_removes_parts_that_killed_compiles_left(tmp_path, monkeypatch):
+    import os
+
+    from ghmpc.control import codegen
+
+    monkeypatch.setenv("GHMPC_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(codegen, "find_compiler", lambda: "cc")
+    folder = cache_dir()
+    folder.mkdir(parents=True)
+    old, fresh = folder / "nempc_stage-abc.123.tmp", folder / "nempc_sqp-def.456.tmp"
+    for part in (old, fresh):
+        part.write_bytes(b"partial")
+    past = time.time() - codegen.STALE_PART_S - 60
+    os.utime(old, (past, past))
+    x = ca.SX.sym("x")
+    codegen.Compilation([ca.Function("ghmpc_test_p", [x], [x])], "parts_probe")._wait()
+    assert not old.exists() and fresh.exists()
 
 
 def test_no_compiler_falls_back_to_interpreted(monkeypatch):

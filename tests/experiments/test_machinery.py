@@ -106,7 +106,7 @@ def _worker_settings() -> tuple:
 
 @pytest.mark.allow_hosts(["127.0.0.1", "localhost"])  # dask's LocalCluster on TCP localhost
 def test_local_workers_keep_the_adaptive_malloc_and_run_unprofiled(monkeypatch):
-    """dask's nannies set MALLOC_TRIM_THRESHOLD_ (a 1-day NMPC run 19-21 s against 14 s) and
+    """dask's nannies set MALLOC_TRIM_THRESHOLD_ (a 1-day NMPC run 14.7 s against 10.2 s, benchmarks/bench_startup.py) and
     profile every task: the local cluster's workers run without either, also a worker the
     nanny starts again."""
     pytest.importorskip("distributed")

@@ -13,7 +13,8 @@ run's files are those ``ghmpc run --out`` writes (:func:`ghmpc.scenario.outputs.
 but the PNG plot (the page draws its own charts), plus the CSV and ``app_run.json`` (label,
 actuator choice, wall time, site), which is written last: a folder without it is an
 unfinished run and is not listed. Sessions untouched for ``$GHMPC_APP_KEEP_DAYS`` days
-(default :data:`DEFAULT_KEEP_DAYS`) are removed when a new browser session starts. Nothing here imports Streamlit.
+(default :data:`DEFAULT_KEEP_DAYS`) are removed when a new browser session starts. Nothing
+here imports Streamlit.
 """
 
 from __future__ import annotations

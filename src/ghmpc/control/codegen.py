@@ -18,6 +18,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import time
 from pathlib import Path
 
 import casadi as ca
@@ -73,6 +74,7 @@ class Compilation:
         except OSError:  # an unwritable home: a per-user temporary cache instead
             folder = Path(tempfile.gettempdir()) / f"ghmpc-codegen-{os.getuid()}"
             folder.mkdir(parents=True, exist_ok=True)
+        _remove_stale_parts(folder)
         self.target = folder / f"{name}-{key}.so"
         self._part = self.target.with_suffix(f".{os.getpid()}.{id(self)}.tmp")
         if not self.target.exists():
@@ -153,6 +155,22 @@ def compile_functions(funcs: list[ca.Function], name: str) -> tuple[list[ca.Func
     the note then says why, for the run's log and report.
     """
     return start_compile(funcs, name).result()
+
+
+#: A partial library older than this is left by a killed compile (none runs longer than
+#: its 600-s timeout) and is removed. [s]
+STALE_PART_S = 900.0
+
+
+def _remove_stale_parts(folder: Path) -> None:
+    """Remove the ``*.tmp`` partial libraries that killed compiles left in ``folder``."""
+    now = time.time()
+    for part in folder.glob("*.tmp"):
+        try:
+            if now - part.stat().st_mtime > STALE_PART_S:
+                part.unlink()
+        except OSError:  # gone meanwhile, or not ours to remove
+            pass
 
 
 def _compile(cc: str, src: Path, target: Path) -> str:

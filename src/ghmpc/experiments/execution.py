@@ -28,8 +28,8 @@ POLL_S = 0.2
 #: The dask settings of a local cluster's workers (docs/experiments.md, "Workers").
 #: ``MALLOC_TRIM_THRESHOLD_``: dask's nannies set it to 64 KiB before starting a worker, which
 #: also switches off glibc's adaptive mmap threshold, so every allocation above 128 KiB is an
-#: mmap and a munmap with fresh page faults: a 1-day NMPC run took 19-21 s in such a worker
-#: against 14 s in a plain process (and 19 s in a plain process with the variable set).
+#: mmap and a munmap with fresh page faults: the app's 1-day NMPC run took 14.7 s in such a
+#: worker against 10.2 s in a worker without it (benchmarks/bench_startup.py).
 #: ``profile``: the worker's statistical profiler samples the running task's stack every
 #: 10 ms under the GIL; the runs are profiled with ``benchmarks/`` scripts, not by dask.
 WORKER_CONFIG: dict[str, Any] = {
@@ -119,8 +119,8 @@ def dask_client(scheduler: str | None = None, workers: int = 2, *, processes: bo
                 connect_timeout: float = CONNECT_TIMEOUT_S) -> Iterator[Any]:
     """A dask ``Client``: on ``scheduler`` (``tcp://HOST:PORT``) if given, else on a new
     ``LocalCluster`` of ``workers`` worker processes with one thread each, on 127.0.0.1 and
-    without a dashboard, configured by :data:`WORKER_CONFIG`. The cluster is closed on exit, also on an exception or a Ctrl-C; an
-    existing cluster is left running. A scheduler that does not answer within
+    without a dashboard, configured by :data:`WORKER_CONFIG`. The cluster is closed on exit,
+    also on an exception or a Ctrl-C; an existing cluster is left running. A scheduler that does not answer within
     ``connect_timeout`` seconds is a :class:`SchedulerError`."""
     try:
         from dask.distributed import Client, LocalCluster

@@ -281,7 +281,7 @@ class EconomicMPC:
         its derivatives are evaluated; ``expand=False`` keeps the objective and constraints
         as the MX graph of the mapped stage (see :meth:`_ipopt_solver`)."""
         hz, nlp, opts, eq, stage, terminal, n, nz, nw, n_coll = self._nlp_parts
-        opts = {**opts, "expand": bool(opts.get("expand", True)) and expand}
+        opts = {**opts, "expand": expand}
         note = "expanded SX, interpreted"
         jit = st.compiled
         stagewise = st.derivatives == "stagewise" or (st.derivatives is None and jit)
