@@ -171,10 +171,10 @@ def test_iteration_cap_applies_only_feasible_iterates(model, weather):
         capped.set_state(mpc.get_state())
         real = capped._solve
 
-        def at_cap(args, solver=None, real=real, feasible=feasible):
+        def at_cap(args, solver=None, real=real, feasible=feasible, mpc=capped):
             sol, _status, iters, _ok = real(args, solver)
-            if sol is not None and not feasible:
-                sol = {**sol, "g": sol["g"] + 1.0}  # every constraint violated
+            if not feasible:  # no iterate of the solve met the constraints
+                mpc._watches[id(solver or mpc.solver)].best = None
             return sol, "Maximum_Iterations_Exceeded", iters, False
 
         capped._solve = at_cap

@@ -446,6 +446,47 @@ class StructuredSQP:
         """The point after :func:`~ghmpc.control.sqp_kernels.feasibility_sweep` (states and
         dependent variables moved, free controls held) with its multipliers and residuals, if
         it meets both tolerances; None otherwise (the iterate is kept)."""
+        swept = self._sweep(w, ev, p, lbg, ubg, lbx, ubx)
+        if swept is None:
+            return None
+        w_s, ev_s = swept
+        pr_s, du_s = self._residuals(w_s, ev_s, lam_g, lam_x, lbx, ubx, lbg, ubg)
+        lg, lx, du_s, _ = self._better_multipliers(w_s, ev_s, lam_g, lam_x, du_s, lbx, ubx,
+                                                   lbg, ubg)
+        if pr_s <= self.opt.tol_pr and du_s <= self.opt.tol_du:
+            return w_s, ev_s, lg, lx, pr_s, du_s
+        return None
+
+    def repair(self, *, x: Any, p: Any, lbx: Any, ubx: Any, lbg: Any, ubg: Any
+               ) -> dict[str, Any] | None:
+        """A nearly feasible point ``x`` made feasible by one Newton step on the dynamics with
+        the free controls held (:func:`~ghmpc.control.sqp_kernels.feasibility_sweep`, the soft
+        limits' slacks taking up what the moved states exceed): ``{"x", "f", "g",
+        "primal_residual"}`` if the constraint violation is then within ``tol_pr``, else None.
+        Stationarity is not asked for: this is how the controller makes a plan of a solve
+        that stalled at a kink of the model (docs/control.md, "Stalled solves")."""
+        p = np.asarray(p, float).ravel()
+        lbx, ubx = np.asarray(lbx, float), np.asarray(ubx, float)
+        lbg, ubg = np.asarray(lbg, float), np.asarray(ubg, float)
+        w = np.clip(np.array(x, float).ravel(), lbx, ubx)
+        ev = self._evaluate(w, p)
+        if not np.all(np.isfinite(ev["g"])):
+            return None
+        swept = self._sweep(w, ev, p, lbg, ubg, lbx, ubx)
+        if swept is None:
+            return None
+        w_s, ev_s = swept
+        zeros_g, zeros_x = np.zeros(self.n * self.ng), np.zeros(self.nv)
+        pr, _ = self._residuals(w_s, ev_s, zeros_g, zeros_x, lbx, ubx, lbg, ubg)
+        if pr > self.opt.tol_pr:
+            return None
+        return {"x": w_s, "f": self._objective(ev_s), "g": ev_s["g"], "primal_residual": pr}
+
+    def _sweep(self, w: np.ndarray, ev: dict[str, Any], p: np.ndarray, lbg: np.ndarray,
+               ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray
+               ) -> tuple[np.ndarray, dict[str, Any]] | None:
+        """The point after one feasibility sweep from ``w`` and its evaluation, or None when
+        the sweep fails or gives non-finite values."""
         n, ng, n_eq = self.n, self.ng, self.n_eq
         E = np.ascontiguousarray(ev["jac"][:, :n_eq, :])
         e = np.ascontiguousarray(ev["g"].reshape(n, ng)[:, :n_eq])
@@ -479,12 +520,7 @@ class StructuredSQP:
                 ev_s = self._evaluate(w_s, p)
                 if not (np.all(np.isfinite(ev_s["g"])) and np.all(np.isfinite(ev_s["grad"]))):
                     return None
-        pr_s, du_s = self._residuals(w_s, ev_s, lam_g, lam_x, lbx, ubx, lbg, ubg)
-        lg, lx, du_s, _ = self._better_multipliers(w_s, ev_s, lam_g, lam_x, du_s, lbx, ubx,
-                                                   lbg, ubg)
-        if pr_s <= self.opt.tol_pr and du_s <= self.opt.tol_du:
-            return w_s, ev_s, lg, lx, pr_s, du_s
-        return None
+        return w_s, ev_s
 
     def _solve_qp(self, w: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
                   ubg: np.ndarray, Hr: np.ndarray, gr: np.ndarray, Gr: np.ndarray,

@@ -43,6 +43,7 @@ from ghmpc.control.nmpc.nlp import HorizonNLP, Layout
 from ghmpc.control.nmpc.settings import FEASIBLE_TOL, SLACK_UNIT, SUCCESS, MPCSettings
 from ghmpc.control.nmpc.solvers import make_solver
 from ghmpc.control.nmpc.transcription import make_transcription
+from ghmpc.control.nmpc.watch import IterateWatch
 from ghmpc.control.scaling import SCALING
 from ghmpc.errors import ParameterError, check_range
 from ghmpc.model.climate import T_K
@@ -53,6 +54,14 @@ log = logging.getLogger(__name__)
 #: Fallback steps of a run logged as warnings before only every 100th is (the others at
 #: DEBUG; all are in the trajectory's ``solver_status`` and the report's status counts).
 FALLBACK_WARNINGS = 5
+#: Suffix of the status of a step that applies a feasible iterate short of the tolerance.
+APPLIED = " (feasible iterate applied)"
+#: IPOPT statuses after which the best feasible iterate of the solve is applied: the watch's
+#: stall stop and the iteration cap (a cold restart there usually ends at the same cap)
+_APPLY_AFTER = ("User_Requested_Stop", "Maximum_Iterations_Exceeded")
+#: Largest constraint violation of a stalled hand-over's iterate that is repaired rather than
+#: solved again from the shifted guess (the SQP's iterates handed over are within 1e-3)
+HANDOVER_NEAR = 1e-3
 
 
 @dataclass
@@ -78,6 +87,9 @@ class EconomicMPC:
         self.stats: dict[str, int] = {"solves": 0, "failures": 0, "fallbacks": 0}
         self._warm: dict[str, np.ndarray] | None = None
         self._u_prev = np.zeros(N_U)
+        #: constraint violation of an applied best feasible iterate (its residuals are not
+        #: IPOPT's last ones)
+        self._applied_primal: float | None = None
 
     # ------------------------------------------------------------------ problem
     def _scaled_rhs(self, z: ca.SX, v: ca.SX, d: ca.SX) -> ca.SX:
@@ -229,6 +241,8 @@ class EconomicMPC:
         self._ipopt: object | None = None
         self._ipopt_start: object | None = None
         self._ipopt_handover: object | None = None
+        #: the IterateWatch of each IPOPT instance, by id of the solver
+        self._watches: dict[int, IterateWatch] = {}
         #: the fast path's IPOPT derivatives, compiled in the background while the SQP's own
         #: compile and numba's run (on a fresh machine, 8 s of cc that came after 13 s)
         self._stage_compilation: Any = None
@@ -276,12 +290,19 @@ class EconomicMPC:
                 lbw[ws], ubw[ws] = lo, hi
         self._lbw, self._ubw = lbw, ubw
 
-    def _make_nlpsol(self, st: MPCSettings, expand: bool = True) -> tuple[object, str]:
+    def _make_nlpsol(self, st: MPCSettings, expand: bool = True,
+                     near_tol: float | None = None) -> tuple[object, str]:
         """A CasADi ``nlpsol`` of the NLP (IPOPT, fatrop or sqpmethod) and the note on how
         its derivatives are evaluated; ``expand=False`` keeps the objective and constraints
-        as the MX graph of the mapped stage (see :meth:`_ipopt_solver`)."""
+        as the MX graph of the mapped stage (see :meth:`_ipopt_solver`). IPOPT gets an
+        :class:`~ghmpc.control.nmpc.watch.IterateWatch` (``near_tol``: see there)."""
         hz, nlp, opts, eq, stage, terminal, n, nz, nw, n_coll = self._nlp_parts
         opts = {**opts, "expand": expand}
+        watch = None
+        if st.solver == "ipopt":  # its best feasible iterate and stall stop (watch.py)
+            watch = IterateWatch(self._layout.size, self._ng, int(nlp["p"].shape[0]),
+                                 near_tol=near_tol)
+            opts["iteration_callback"] = watch
         note = "expanded SX, interpreted"
         jit = st.compiled
         stagewise = st.derivatives == "stagewise" or (st.derivatives is None and jit)
@@ -297,6 +318,8 @@ class EconomicMPC:
                 opts.update(fns)
                 note = how
         solver, _ = make_solver(st, nlp, opts, eq, stage, terminal, n, nz, nw, n_coll)
+        if watch is not None:
+            self._watches[id(solver)] = watch
         return solver, note
 
     def _ipopt_solver(self, kind: str = "fallback") -> object:
@@ -319,7 +342,9 @@ class EconomicMPC:
                 st = replace(self.settings, solver="ipopt",
                              solver_options={**ipopt_handover_options(),
                                              **self.settings.solver_options})
-                self._ipopt_handover, _ = self._make_nlpsol(st, expand=False)
+                # a stall with a nearly feasible iterate stops it for a repair (_hand_over)
+                self._ipopt_handover, _ = self._make_nlpsol(st, expand=False,
+                                                            near_tol=HANDOVER_NEAR)
             return self._ipopt_handover
         if kind == "start":
             if self._ipopt_start is None:
@@ -403,33 +428,33 @@ class EconomicMPC:
                 args["lam_g0"] = self._shift(self._warm["lam_g"], self._ng_stage, 0)
         t_wall, t_cpu = time.perf_counter(), time.process_time()
         fast = self.settings.solver == "hpipm"
+        self._applied_primal = None
         if fast and self._warm is None:
             # the structured SQP starts from a converged IPOPT solve (and its multipliers)
-            sol, status, iters, ok = self._solve(args, self._ipopt_solver("start"))
+            sol, status, iters, ok, applied = self._attempt(args, self._ipopt_solver("start"))
             status = f"{status} (IPOPT start)"
             self.stats["ipopt_starts"] = self.stats.get("ipopt_starts", 0) + 1
         else:
-            sol, status, iters, ok = self._solve(args)
+            # the SQP's own iterate is never applied short of the tolerance: IPOPT takes over
+            sol, status, iters, ok, applied = self._attempt(args, may_apply=not fast)
             if fast and not ok:
-                sol, status, iters2, ok = self._hand_over(args, sol, status)
+                sol, status, iters2, ok, applied = self._hand_over(args, sol, status)
                 iters += iters2
         self.stats["solves"] += 1
-        suboptimal = not ok and self._feasible_at_cap(sol, status, args)
-        if suboptimal:
-            # the iteration cap on a feasible interior iterate: a valid, slightly suboptimal
-            # plan. It is applied (and reported as not converged) instead of paying for a
-            # cold restart that usually ends at the same cap (measured in the 15-day runs:
-            # 1-2 % of the steps, 20-35 % of the solver time)
-            self.stats["suboptimal"] = self.stats.get("suboptimal", 0) + 1
-            status = f"{status} (feasible iterate applied)"
-        elif not ok and self._warm is not None:
+        if not ok and not applied and self._warm is not None:
             # a warm start can trap the interior point at a tiny barrier parameter:
             # one retry from the cold initial guess before giving up
             self.stats["retries"] = self.stats.get("retries", 0) + 1
             cold = {**_primal(args), "x0": self._initial_guess(z0, D)}
-            sol, status2, iters2, ok = self._solve(cold, self._ipopt_solver() if fast else None)
+            sol, status2, iters2, ok, applied = self._attempt(
+                cold, self._ipopt_solver() if fast else None)
             status = status2 if ok else f"{status}; cold retry: {status2}"
             iters += iters2
+        suboptimal = applied and not ok
+        if suboptimal:
+            # a valid, slightly suboptimal plan: the best feasible iterate of a solve that
+            # stalled or reached its iteration cap (:meth:`_attempt`)
+            self.stats["suboptimal"] = self.stats.get("suboptimal", 0) + 1
         wall, cpu = time.perf_counter() - t_wall, time.process_time() - t_cpu
         if (not ok and not suboptimal) or sol is None:
             return self._fallback(k, status, wall, cpu, iters)
@@ -452,24 +477,47 @@ class EconomicMPC:
                         iterations=iters, info=info)
 
     def _hand_over(self, args: dict[str, object], sol: dict | None, status: str
-                   ) -> tuple[dict | None, str, int, bool]:
+                   ) -> tuple[dict | None, str, int, bool, bool]:
         """IPOPT's solve of a step the structured SQP did not converge (instead of applying a
         capped or stalled iterate): where that iterate is nearly feasible, IPOPT warm-started
         from it and its multipliers (4-6 iterations where a start from the shifted guess took
         10-25, over one day, measured with a probe); from the shifted guess otherwise, or when
-        the warm start fails."""
+        the warm start fails (and did not end on a feasible iterate, which is applied)."""
         self.stats["ipopt_fallbacks"] = self.stats.get("ipopt_fallbacks", 0) + 1
         near = float(self.solver.stats().get("primal_residual", np.inf)) <= 1e-3
         iters = 0
         if near and sol is not None and np.all(np.isfinite(np.asarray(sol["x"]))):
             warm = {**args, "x0": np.asarray(sol["x"]), "lam_x0": np.asarray(sol["lam_x"]),
                     "lam_g0": np.asarray(sol["lam_g"])}
-            sol, how, iters, ok = self._solve(warm, self._ipopt_solver("handover"))
-            if ok:
-                return sol, f"{how} (IPOPT after SQP: {status})", iters, ok
+            handover = self._ipopt_solver("handover")
+            sol, how, iters, ok, applied = self._attempt(warm, handover)
+            if ok or applied:
+                return sol, f"{how} (IPOPT after SQP: {status})", iters, ok, applied
+            repaired = self._repair(self._watches[id(handover)], args)
+            if repaired is not None:
+                return repaired, f"Objective_Stalled, repaired{APPLIED} (IPOPT after SQP: " \
+                    f"{status})", iters, False, True
             status = f"{status}; warm IPOPT: {how}"
-        sol, how, iters2, ok = self._solve(_primal(args), self._ipopt_solver())
-        return sol, f"{how} (IPOPT after SQP: {status})", iters + iters2, ok
+        sol, how, iters2, ok, applied = self._attempt(_primal(args), self._ipopt_solver())
+        return sol, f"{how} (IPOPT after SQP: {status})", iters + iters2, ok, applied
+
+    def _repair(self, watch: IterateWatch, args: dict[str, object]) -> dict | None:
+        """The nearly feasible iterate of a hand-over that stalled (its objective flat over
+        the watch's window, no iterate within ``FEASIBLE_TOL``: the model's kinks in the
+        faithful variant), made feasible by the SQP's dynamics-only Newton step
+        (:meth:`~ghmpc.control.sqp.StructuredSQP.repair`); None if that does not give a
+        feasible point."""
+        near = watch.nearest
+        if not watch.stalled or near is None or not hasattr(self.solver, "repair"):
+            return None
+        fixed = self.solver.repair(x=near["x"], p=args["p"], lbx=args["lbx"], ubx=args["ubx"],
+                                   lbg=args["lbg"], ubg=args["ubg"])
+        if fixed is None:
+            return None
+        self.stats["repaired"] = self.stats.get("repaired", 0) + 1
+        self._applied_primal = float(fixed["primal_residual"])
+        return {"x": fixed["x"], "f": fixed["f"], "g": fixed["g"], "lam_x": near["lam_x"],
+                "lam_g": near["lam_g"]}
 
     def planned_states(self) -> np.ndarray | None:
         """The physical states ``x_0 … x_N`` of the last applied plan, (N + 1, 11), or None
@@ -543,6 +591,8 @@ class EconomicMPC:
         solver's own measures: IPOPT's unscaled ``inf_pr`` and scaled ``inf_du``, the SQP's
         primal and dual residuals), recorded per step as ``kkt_primal`` and ``kkt_dual``."""
         st = getattr(self, "_last_solver", self.solver).stats()
+        if self._applied_primal is not None:  # the best feasible iterate, not the last one
+            return {"kkt_primal": self._applied_primal, "kkt_dual": float("nan")}
         if "primal_residual" in st:
             return {"kkt_primal": float(st["primal_residual"]),
                     "kkt_dual": float(st["dual_residual"])}
@@ -567,6 +617,32 @@ class EconomicMPC:
         if ok and not np.all(np.isfinite(np.array(sol["x"]).ravel())):
             ok, status = False, f"{status} (non-finite solution)"
         return sol, status, iters, ok
+
+    def _attempt(self, args: dict[str, object], solver: Any = None, may_apply: bool = True
+                 ) -> tuple[dict | None, str, int, bool, bool]:
+        """One solve (:meth:`_solve`) and whether its result may be applied short of the
+        tolerance: ``(sol, status, iterations, ok, applied)``. An IPOPT solve stopped by its
+        :class:`~ghmpc.control.nmpc.watch.IterateWatch` (the objective stalled) or by the
+        iteration cap gives the best feasible iterate it passed (``applied``; status
+        ``Objective_Stalled`` or the cap's, with :data:`APPLIED`); other solvers at their
+        cap give their last iterate if it is feasible (:meth:`_feasible_at_cap`)."""
+        watch = self._watches.get(id(self.solver if solver is None else solver))
+        if watch is not None:
+            watch.arm(args["lbx"], args["ubx"], args["lbg"], args["ubg"])
+        sol, status, iters, ok = self._solve(args, solver)
+        if ok or not may_apply:
+            return sol, status, iters, ok, False
+        if watch is not None and watch.best is not None and status.startswith(_APPLY_AFTER):
+            best = watch.best
+            self._applied_primal = best["violation"]
+            how = "Objective_Stalled" if watch.stalled else status
+            return (watch.solution(), f"{how} at iteration {best['iteration']}{APPLIED}",
+                    iters, False, True)
+        if watch is not None and watch.stalled:  # flat, nothing feasible: see _hand_over
+            return sol, "Objective_Stalled (no feasible iterate)", iters, False, False
+        if watch is None and self._feasible_at_cap(sol, status, args):
+            return sol, f"{status}{APPLIED}", iters, False, True
+        return sol, status, iters, ok, False
 
     def _fallback(self, k: int, status: str, wall: float, cpu: float, iters: int) -> Decision:
         """Apply the shifted previous plan (its input for this step), or hold the last input."""

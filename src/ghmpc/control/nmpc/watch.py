@@ -1,0 +1,136 @@
+"""Watching IPOPT's iterates (docs/control.md, "Economic NMPC", *Stalled solves*).
+
+IPOPT returns its last iterate. On the faithful model, whose right-hand side switches between
+regimes (``if_else`` Nusselt correlations, the day indicator, the stomatal VPD factor), a
+solve can reach the kink of such a switch and cycle there: the objective stays put to seven
+digits while the stationarity residual cannot fall below about 0.1 and the constraint
+violation alternates between 1e-11 and 1e-5, until the iteration cap ends it on whichever
+iterate came last. :class:`IterateWatch` is CasADi's ``iteration_callback`` of an IPOPT
+instance: it keeps the best feasible iterate of the solve (the lowest objective among the
+iterates that meet every bound and constraint within ``FEASIBLE_TOL``) and stops the solve
+once the objective has stalled over :data:`STALL_WINDOW` iterations with such an iterate in
+hand. The controller applies that iterate as a valid, suboptimal plan, counted apart from the
+converged steps, instead of the last iterate or the shifted previous plan.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ghmpc.control.nmpc.settings import FEASIBLE_TOL
+
+#: Iterations over which the objective must not move (beyond :data:`STALL_REL`) for a solve to
+#: count as stalled. A converging warm-started solve takes 4-16 iterations in all, its
+#: objective moving until the last few.
+STALL_WINDOW = 10
+#: Largest relative spread (of ``max(1, |f|)``) of the objective over the window of a stall.
+STALL_REL = 1e-6
+
+_SIZES = ("x", "f", "g", "lam_x", "lam_g", "lam_p")
+
+
+class IterateWatch(ca.Callback):
+    """The ``iteration_callback`` of one IPOPT instance of an NLP with ``nx`` variables,
+    ``ng`` constraints and ``np_`` parameters.
+
+    :meth:`arm` before each solve (the bounds define feasibility); afterwards :attr:`best` is
+    the best feasible iterate (``x``, ``f``, ``g``, ``lam_x``, ``lam_g``, ``iteration``) or
+    ``None``, and :attr:`stalled` says whether the watch stopped the solve (IPOPT then
+    reports ``User_Requested_Stop``)."""
+
+    def __init__(self, nx: int, ng: int, np_: int, *, window: int = STALL_WINDOW,
+                 rel: float = STALL_REL, tol: float = FEASIBLE_TOL,
+                 near_tol: float | None = None) -> None:
+        ca.Callback.__init__(self)
+        self._dims = {"x": nx, "f": 1, "g": ng, "lam_x": nx, "lam_g": ng, "lam_p": np_}
+        self.window, self.rel, self.tol = int(window), float(rel), float(tol)
+        #: with a ``near_tol``, a stall also stops the solve when no iterate was feasible but
+        #: one violated the constraints by at most ``near_tol`` (:attr:`nearest`, the one of
+        #: least violation), for the caller to repair
+        self.near_tol = near_tol
+        self._bounds: tuple[np.ndarray, ...] | None = None
+        self.best: dict[str, Any] | None = None
+        self.nearest: dict[str, Any] | None = None
+        self.stalled = False
+        self._f: list[float] = []
+        #: (objective, violation) of each iterate of the last solve
+        self.history: list[tuple[float, float]] = []
+        self.construct("iterate_watch", {})
+
+    # ---- casadi.Callback protocol
+    def get_n_in(self) -> int:
+        return int(ca.nlpsol_n_out())
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return str(ca.nlpsol_out(i))
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(self._dims[str(ca.nlpsol_out(i))], 1)
+
+    def eval(self, arg: Sequence[ca.DM]) -> list[int]:
+        """Called by IPOPT after each iteration (iteration 0 is the starting point);
+        returns 1 to stop the solve."""
+        return [1 if self.observe(*(np.asarray(a.full()).ravel() for a in arg[:5])) else 0]
+
+    # ---- the watch itself
+    def arm(self, lbx: Any, ubx: Any, lbg: Any, ubg: Any) -> None:
+        """Forget the last solve; the next one is judged against these bounds."""
+        self._bounds = tuple(np.asarray(b, float).ravel() for b in (lbx, ubx, lbg, ubg))
+        self.best, self.nearest, self.stalled, self._f, self.history = None, None, False, [], []
+
+    def violation(self, x: np.ndarray, g: np.ndarray) -> float:
+        """The largest bound or constraint violation of an iterate (scaled units)."""
+        if self._bounds is None:
+            raise RuntimeError("IterateWatch.arm() must be called before a solve")
+        lbx, ubx, lbg, ubg = self._bounds
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(g))):
+            return float("inf")
+        return float(max(np.max(lbx - x, initial=0.0), np.max(x - ubx, initial=0.0),
+                         np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0)))
+
+    def observe(self, x: np.ndarray, f: np.ndarray, g: np.ndarray, lam_x: np.ndarray,
+                lam_g: np.ndarray) -> bool:
+        """Record one iterate; True when the solve has stalled with a feasible iterate (or,
+        with ``near_tol``, a nearly feasible one) in hand."""
+        fx = float(np.asarray(f).ravel()[0])
+        viol = self.violation(x, g)
+        self._f.append(fx)
+        self.history.append((fx, viol))
+        it = len(self._f) - 1
+        if np.isfinite(fx) and viol <= self.tol and (self.best is None or fx < self.best["f"]):
+            self.best = _iterate(x, fx, g, lam_x, lam_g, it, viol)
+        if self.near_tol is not None and np.isfinite(fx) and viol <= self.near_tol and \
+                (self.nearest is None or viol < self.nearest["violation"]):
+            self.nearest = _iterate(x, fx, g, lam_x, lam_g, it, viol)
+        if (self.best is None and self.nearest is None) or len(self._f) <= self.window:
+            return False
+        last = self._f[-(self.window + 1):]
+        if not all(np.isfinite(last)):
+            return False
+        self.stalled = max(last) - min(last) <= self.rel * max(1.0, abs(fx))
+        return self.stalled
+
+    def solution(self) -> dict[str, ca.DM]:
+        """The best feasible iterate in the form of an ``nlpsol`` result."""
+        if self.best is None:
+            raise RuntimeError("no feasible iterate was seen")
+        return {k: ca.DM(self.best[k]) for k in ("x", "f", "g", "lam_x", "lam_g")}
+
+
+def _iterate(x: np.ndarray, f: float, g: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray,
+             iteration: int, violation: float) -> dict[str, Any]:
+    return {"x": x.copy(), "f": f, "g": g.copy(), "lam_x": lam_x.copy(), "lam_g": lam_g.copy(),
+            "iteration": iteration, "violation": violation}
+
+
+__all__ = ["STALL_REL", "STALL_WINDOW", "IterateWatch"]

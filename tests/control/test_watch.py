@@ -1,0 +1,196 @@
+"""The IPOPT iterate watch (ghmpc.control.nmpc.watch): the best feasible iterate of a solve,
+the stall stop, and how the controller applies such an iterate (docs/control.md, "Stalled
+solves")."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from ghmpc.control.base import Forecast
+from ghmpc.control.nempc import FEASIBLE_TOL, EconomicMPC, MPCSettings
+from ghmpc.control.nmpc.watch import IterateWatch
+from ghmpc.model import GreenhouseModel
+from ghmpc.sim.openloop import initial_state
+from ghmpc.sim.scenario import DEFAULT_START, prepare_weather
+
+DT = 300.0
+
+
+def _watch(window=3, rel=1e-6):
+    w = IterateWatch(2, 1, 0, window=window, rel=rel)
+    w.arm([-1.0, -1.0], [1.0, 1.0], [0.0], [0.5])  # |x| <= 1, 0 <= g <= 0.5
+    return w
+
+
+def _see(w, x, f, g):
+    return w.observe(np.asarray(x, float), np.array([f]), np.array([g], float), np.zeros(2),
+                     np.zeros(1))
+
+
+def test_best_is_the_lowest_objective_among_feasible_iterates():
+    w = _watch()
+    _see(w, [0.0, 0.0], 5.0, 0.2)       # feasible
+    _see(w, [2.0, 0.0], 1.0, 0.2)       # lower, but outside a bound
+    _see(w, [0.0, 0.0], 0.5, 0.6)       # lower, but the row violated by 0.1
+    _see(w, [0.1, 0.0], 3.0, 0.5 + 0.5 * FEASIBLE_TOL)  # feasible within the tolerance
+    _see(w, [0.2, 0.0], 4.0, 0.1)       # feasible, higher
+    assert w.best["f"] == 3.0 and w.best["iteration"] == 3
+    np.testing.assert_array_equal(w.best["x"], [0.1, 0.0])
+    assert w.violation(np.array([0.0, 0.0]), np.array([0.6])) == pytest.approx(0.1)
+    assert w.violation(np.array([np.nan, 0.0]), np.array([0.1])) == np.inf
+
+
+def test_stall_needs_a_flat_window_and_a_feasible_iterate():
+    w = _watch(window=3)
+    # flat objective, but nothing feasible yet: go on
+    assert not any(_see(w, [0.0, 0.0], 2.0, 0.9) for _ in range(6))
+    assert w.best is None and not w.stalled
+    # the first feasible iterate: the last 4 objectives are flat, so the solve has stalled
+    assert _see(w, [0.0, 0.0], 2.0, 0.1) and w.stalled
+    # re-armed: a moving objective is no stall, however long it runs
+    w.arm([-1.0, -1.0], [1.0, 1.0], [0.0], [0.5])
+    assert w.best is None and not w.stalled
+    assert not any(_see(w, [0.0, 0.0], 2.0 - 1e-3 * i, 0.1) for i in range(20))
+    # a spread within rel * max(1, |f|) is flat: 1e-6 of 1e4
+    w = _watch(window=3, rel=1e-6)
+    flags = [_see(w, [0.0, 0.0], 1e4 + 1e-3 * (i % 2), 0.1) for i in range(5)]
+    assert flags == [False, False, False, True, True]
+
+
+def test_watch_must_be_armed():
+    w = IterateWatch(2, 1, 0)
+    with pytest.raises(RuntimeError, match="arm"):
+        w.violation(np.zeros(2), np.zeros(1))
+
+
+def test_ipopt_stopped_by_the_watch_returns_its_last_iterate():
+    """Wired as IPOPT's iteration_callback: a watch that calls any window flat stops the
+    solve (User_Requested_Stop) after window + 1 iterates with a feasible one in hand."""
+    x = ca.SX.sym("x", 2)
+    nlp = {"x": x, "f": (x[0] - 3) ** 2 + (x[1] + 1) ** 4, "g": x[0] + x[1]}
+    w = IterateWatch(2, 1, 0, window=2, rel=np.inf)
+    solver = ca.nlpsol("s", "ipopt", nlp, {"iteration_callback": w, "print_time": False,
+                                           "ipopt": {"print_level": 0, "sb": "yes"}})
+    lbx, ubx, lbg, ubg = [-5, -5], [5, 5], [-1], [1]
+    w.arm(lbx, ubx, lbg, ubg)
+    sol = solver(x0=[0, 0], lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    assert solver.stats()["return_status"] == "User_Requested_Stop"
+    assert w.stalled and solver.stats()["iter_count"] == 2
+    best = w.solution()
+    assert w.violation(np.asarray(best["x"]).ravel(), np.asarray(best["g"]).ravel()) <= 1e-6
+    assert float(best["f"]) <= float(sol["f"]) + 1e-12
+
+
+@pytest.fixture(scope="module")
+def model():
+    return GreenhouseModel()
+
+
+@pytest.fixture(scope="module")
+def weather(model):
+    return prepare_weather(model, DEFAULT_START, 40, DT)
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "hpipm"])
+def test_a_stalled_solve_applies_its_best_feasible_iterate(model, weather, solver):
+    """A solve whose watch reports a stall is not retried cold and does not fall back to the
+    shifted plan: its best feasible iterate is applied, counted apart from the converged
+    steps, and the step's constraint violation is that iterate's. On the fast path the
+    SQP's own iterate is never applied so: the stall is IPOPT's after the hand-over."""
+    D = weather.matrix()
+    x0 = initial_state(model, weather, np.zeros(4), DT)
+    mpc = EconomicMPC(model, MPCSettings(solver=solver, horizon=6, dt=DT))
+    mpc.reset(x0, np.zeros(4))
+    fc = lambda k: Forecast(D[k:k + 7], np.full(7, 0.06), np.full(7, 200.0))  # noqa: E731
+    assert mpc.decide(0, x0, fc(0)).converged
+    if solver == "hpipm":
+        from dataclasses import replace
+
+        mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)  # the SQP hands the step over
+        handover, real = mpc._ipopt_solver("handover"), mpc._solve
+
+        def no_warm(args, solver=None):  # the warm hand-over fails: IPOPT from the guess
+            if solver is handover:
+                return None, "Restoration_Failed", 3, False
+            return real(args, solver)
+
+        mpc._solve = no_warm  # type: ignore[method-assign]
+        ipopts = [mpc._ipopt_solver()]
+    else:
+        ipopts = [mpc.solver]
+    for s in ipopts:  # every window counts as flat: each solve stops after 3 iterates
+        w = mpc._watches[id(s)]
+        w.window, w.rel = 2, np.inf
+    dec = mpc.decide(1, x0, fc(1))
+    assert "Objective_Stalled" in dec.status and "feasible iterate applied" in dec.status
+    assert not dec.converged and not dec.fallback
+    assert mpc.stats["suboptimal"] == 1 and mpc.stats.get("retries", 0) == 0
+    assert dec.info["kkt_primal"] <= FEASIBLE_TOL
+    # the applied plan is the watch's best iterate, and the next step starts from it
+    w = next(mpc._watches[id(s)] for s in ipopts if mpc._watches[id(s)].best is not None)
+    # the solve stopped at its first feasible iterate (every window is flat here)
+    sqp_iterations = 1 + 3 if solver == "hpipm" else 0  # and the failed warm hand-over
+    assert dec.iterations == sqp_iterations + max(2, w.best["iteration"])
+    np.testing.assert_array_equal(mpc._warm["x"], w.best["x"])
+    assert mpc.decide(2, x0, fc(2)).status
+
+
+def _converged_fast_path(model, weather):
+    D = weather.matrix()
+    x0 = initial_state(model, weather, np.zeros(4), DT)
+    mpc = EconomicMPC(model, MPCSettings(solver="hpipm", horizon=6, dt=DT))
+    mpc.reset(x0, np.zeros(4))
+    fc = lambda k: Forecast(D[k:k + 7], np.full(7, 0.06), np.full(7, 200.0))  # noqa: E731
+    assert mpc.decide(0, x0, fc(0)).converged
+    return mpc, x0, fc
+
+
+def test_sqp_repair_makes_a_nearly_feasible_plan_feasible(model, weather):
+    """StructuredSQP.repair: the states and collocation points of a plan whose dynamics are
+    violated by 1e-4 are moved by one Newton step until the violation is within the
+    tolerance; the free controls are held and the objective barely moves."""
+    mpc, x0, fc = _converged_fast_path(model, weather)
+    lay, w = mpc._layout, mpc._warm["x"].copy()
+    args = {"lbx": mpc._lbw.copy(), "ubx": mpc._ubw.copy(), "lbg": mpc._lbg, "ubg": mpc._ubg}
+    z0 = w[lay.z(0)]
+    args["lbx"][lay.z(0)] = args["ubx"][lay.z(0)] = z0
+    p = np.r_[z0, fc(0).disturbances[:7].T.ravel(order="F"), fc(0).price[:6],
+              fc(0).carbon_intensity[:6]]
+    rng = np.random.default_rng(0)
+    bent = w.copy()
+    controls = np.r_[[np.arange(lay.w(k).start, lay.w(k).start + 4) for k in range(6)]].ravel()
+    states = np.r_[[np.arange(lay.z(k).start, lay.z(k).start + 11) for k in range(1, 7)]]
+    bent[states.ravel()] += 1e-4 * rng.standard_normal(states.size)
+    assert mpc.solver.repair(x=bent, p=p, **args) is not None
+    fixed = mpc.solver.repair(x=bent, p=p, **args)
+    assert fixed["primal_residual"] <= 1e-6
+    held = np.clip(bent, args["lbx"], args["ubx"])[controls]  # within their bounds
+    np.testing.assert_array_equal(fixed["x"][controls], held)
+    ref = mpc.solver.repair(x=w, p=p, **args)
+    assert fixed["f"] == pytest.approx(ref["f"], abs=1e-5)
+    # a plan far from any solution of its dynamics is not called repaired
+    wild = w.copy()
+    wild[states.ravel()] += 5.0 * rng.standard_normal(states.size)
+    out = mpc.solver.repair(x=wild, p=p, **args)
+    assert out is None or out["primal_residual"] <= 1e-6
+
+
+def test_a_stalled_hand_over_with_no_feasible_iterate_is_repaired(model, weather):
+    """The hand-over IPOPT stalls on nearly feasible iterates only (as at a kink of the
+    faithful model): its least violated iterate is repaired and applied, with no IPOPT from
+    the shifted guess and no cold retry."""
+    from dataclasses import replace
+
+    mpc, x0, fc = _converged_fast_path(model, weather)
+    mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)  # the SQP hands the step over
+    w = mpc._watches[id(mpc._ipopt_solver("handover"))]
+    w.window, w.rel, w.tol = 0, np.inf, -1.0  # stalled at once, nothing counts as feasible
+    dec = mpc.decide(1, x0, fc(1))
+    assert "Objective_Stalled, repaired" in dec.status, dec.status
+    assert not dec.converged and not dec.fallback
+    assert mpc.stats["repaired"] == 1 and mpc.stats["suboptimal"] == 1
+    assert mpc._ipopt is None and mpc.stats.get("retries", 0) == 0
+    assert w.best is None and w.nearest is not None
+    assert dec.info["kkt_primal"] <= FEASIBLE_TOL
