@@ -120,9 +120,9 @@ def test_a_stalled_solve_applies_its_best_feasible_iterate(model, weather, solve
         ipopts = [mpc._ipopt_solver()]
     else:
         ipopts = [mpc.solver]
-    for s in ipopts:  # every window counts as flat: each solve stops after 3 iterates
+    for s in ipopts:  # every window flat: a solve stops once it has a feasible iterate
         w = mpc._watches[id(s)]
-        w.window, w.rel = 2, np.inf
+        w.window, w.rel, w.near_tol = 2, np.inf, None
     dec = mpc.decide(1, x0, fc(1))
     assert "Objective_Stalled" in dec.status and "feasible iterate applied" in dec.status
     assert not dec.converged and not dec.fallback
@@ -177,20 +177,51 @@ def test_sqp_repair_makes_a_nearly_feasible_plan_feasible(model, weather):
     assert out is None or out["primal_residual"] <= 1e-6
 
 
-def test_a_stalled_hand_over_with_no_feasible_iterate_is_repaired(model, weather):
-    """The hand-over IPOPT stalls on nearly feasible iterates only (as at a kink of the
-    faithful model): its least violated iterate is repaired and applied, with no IPOPT from
-    the shifted guess and no cold retry."""
+def test_ipopt_solves_with_no_feasible_iterate_are_repaired(model, weather):
+    """The hand-over and IPOPT from the shifted guess both stall on nearly feasible iterates
+    only (as at a kink of the faithful model): their least violated iterate is repaired and
+    applied, with no cold retry and no shifted previous plan."""
     from dataclasses import replace
 
     mpc, x0, fc = _converged_fast_path(model, weather)
     mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)  # the SQP hands the step over
-    w = mpc._watches[id(mpc._ipopt_solver("handover"))]
-    w.window, w.rel, w.tol = 0, np.inf, -1.0  # stalled at once, nothing counts as feasible
+    watches = [mpc._watches[id(mpc._ipopt_solver(kind))] for kind in ("handover", "fallback")]
+    for w in watches:
+        w.window, w.rel, w.tol = 0, np.inf, -1.0  # stalled at once, nothing counts as feasible
     dec = mpc.decide(1, x0, fc(1))
-    assert "Objective_Stalled, repaired" in dec.status, dec.status
+    assert dec.status.startswith("Repaired (iterate"), dec.status
+    assert "feasible iterate applied" in dec.status and "warm IPOPT" in dec.status
     assert not dec.converged and not dec.fallback
     assert mpc.stats["repaired"] == 1 and mpc.stats["suboptimal"] == 1
-    assert mpc._ipopt is None and mpc.stats.get("retries", 0) == 0
-    assert w.best is None and w.nearest is not None
+    assert mpc.stats.get("retries", 0) == 0
+    assert all(w.best is None and w.nearest is not None for w in watches)
     assert dec.info["kkt_primal"] <= FEASIBLE_TOL
+    chosen = min((w.nearest for w in watches), key=lambda n: n["violation"])
+    assert f"violation {chosen['violation']:.0e}" in dec.status
+
+
+def test_solvers_without_a_watch_apply_a_feasible_last_iterate_at_the_cap(model, weather):
+    """fatrop and sqpmethod have no iteration callback here: at their cap the last iterate is
+    applied when it is feasible, and not when it is not."""
+    D = weather.matrix()
+    x0 = initial_state(model, weather, np.zeros(4), DT)
+    fc = Forecast(D[:5], np.full(5, 0.06), np.full(5, 200.0))
+    ref = EconomicMPC(model, MPCSettings(solver="ipopt", horizon=4, dt=DT))
+    ref.reset(x0, np.zeros(4))
+    assert ref.decide(0, x0, fc).converged
+    sqp = EconomicMPC(model, MPCSettings(solver="sqp", horizon=4, dt=DT))
+    assert sqp._watches == {} and sqp._layout.size == ref._layout.size
+    lbx, ubx = sqp._lbw.copy(), sqp._ubw.copy()
+    z0 = ref._warm["x"][sqp._layout.z(0)]
+    lbx[sqp._layout.z(0)] = ubx[sqp._layout.z(0)] = z0
+    args = {"lbx": lbx, "ubx": ubx, "lbg": sqp._lbg, "ubg": sqp._ubg}
+    p = np.r_[z0, D[:5].T.ravel(order="F"), np.full(4, 0.06), np.full(4, 200.0),
+              np.zeros(4)]  # the state, forecast, prices and the previous input
+    sol = {"x": ca.DM(ref._warm["x"]),
+           "g": ref.solver.get_function("nlp_g")(ref._warm["x"], p)}
+    for bend, applied in ((0.0, True), (1.0, False)):
+        sqp._solve = lambda a, s=None, bend=bend: (  # type: ignore[method-assign]
+            {**sol, "g": sol["g"] + bend}, "Maximum_Iterations_Exceeded", 80, False)
+        out = sqp._attempt(args)
+        assert out[4] is applied and out[3] is False
+        assert out[1].endswith("(feasible iterate applied)") is applied

@@ -59,8 +59,8 @@ APPLIED = " (feasible iterate applied)"
 #: IPOPT statuses after which the best feasible iterate of the solve is applied: the watch's
 #: stall stop and the iteration cap (a cold restart there usually ends at the same cap)
 _APPLY_AFTER = ("User_Requested_Stop", "Maximum_Iterations_Exceeded")
-#: Largest constraint violation of a stalled hand-over's iterate that is repaired rather than
-#: solved again from the shifted guess (the SQP's iterates handed over are within 1e-3)
+#: Largest constraint violation of an iterate of the fast path's IPOPT solves that may be
+#: repaired when no iterate was feasible (the SQP's iterates handed over are within 1e-3)
 HANDOVER_NEAR = 1e-3
 
 
@@ -342,7 +342,6 @@ class EconomicMPC:
                 st = replace(self.settings, solver="ipopt",
                              solver_options={**ipopt_handover_options(),
                                              **self.settings.solver_options})
-                # a stall with a nearly feasible iterate stops it for a repair (_hand_over)
                 self._ipopt_handover, _ = self._make_nlpsol(st, expand=False,
                                                             near_tol=HANDOVER_NEAR)
             return self._ipopt_handover
@@ -355,7 +354,10 @@ class EconomicMPC:
         if kind != "fallback":
             raise ValueError(f"unknown IPOPT instance {kind!r}")
         if self._ipopt is None:
-            self._ipopt, _ = self._make_nlpsol(replace(self.settings, solver="ipopt"))
+            # on the fast path its nearly feasible iterates may be repaired (_salvage)
+            self._ipopt, _ = self._make_nlpsol(
+                replace(self.settings, solver="ipopt"),
+                near_tol=HANDOVER_NEAR if self.settings.solver == "hpipm" else None)
         return self._ipopt
 
     # ------------------------------------------------------------------ controller protocol
@@ -482,42 +484,58 @@ class EconomicMPC:
         capped or stalled iterate): where that iterate is nearly feasible, IPOPT warm-started
         from it and its multipliers (4-6 iterations where a start from the shifted guess took
         10-25, over one day, measured with a probe); from the shifted guess otherwise, or when
-        the warm start fails (and did not end on a feasible iterate, which is applied)."""
+        the warm start fails. When neither converges, the best feasible iterate either passed
+        is applied, or else their least violated iterate, repaired (:meth:`_salvage`)."""
         self.stats["ipopt_fallbacks"] = self.stats.get("ipopt_fallbacks", 0) + 1
         near = float(self.solver.stats().get("primal_residual", np.inf)) <= 1e-3
-        iters = 0
+        iters, watches = 0, []
         if near and sol is not None and np.all(np.isfinite(np.asarray(sol["x"]))):
             warm = {**args, "x0": np.asarray(sol["x"]), "lam_x0": np.asarray(sol["lam_x"]),
                     "lam_g0": np.asarray(sol["lam_g"])}
             handover = self._ipopt_solver("handover")
-            sol, how, iters, ok, applied = self._attempt(warm, handover)
-            if ok or applied:
-                return sol, f"{how} (IPOPT after SQP: {status})", iters, ok, applied
-            repaired = self._repair(self._watches[id(handover)], args)
-            if repaired is not None:
-                return repaired, f"Objective_Stalled, repaired{APPLIED} (IPOPT after SQP: " \
-                    f"{status})", iters, False, True
+            sol, how, iters, ok, _ = self._attempt(warm, handover, may_apply=False)
+            if ok:
+                return sol, f"{how} (IPOPT after SQP: {status})", iters, ok, False
+            watches.append(self._watches[id(handover)])
             status = f"{status}; warm IPOPT: {how}"
-        sol, how, iters2, ok, applied = self._attempt(_primal(args), self._ipopt_solver())
-        return sol, f"{how} (IPOPT after SQP: {status})", iters + iters2, ok, applied
+        fallback = self._ipopt_solver()
+        sol, how, iters2, ok, _ = self._attempt(_primal(args), fallback, may_apply=False)
+        iters += iters2
+        if not ok:
+            watches.append(self._watches[id(fallback)])
+            salvaged = self._salvage(watches, args)
+            if salvaged is not None:
+                sol, how = salvaged[0], f"{salvaged[1]}{APPLIED}"
+                return sol, f"{how} (IPOPT after SQP: {status})", iters, False, True
+        return sol, f"{how} (IPOPT after SQP: {status})", iters, ok, False
 
-    def _repair(self, watch: IterateWatch, args: dict[str, object]) -> dict | None:
-        """The nearly feasible iterate of a hand-over that stalled (its objective flat over
-        the watch's window, no iterate within ``FEASIBLE_TOL``: the model's kinks in the
-        faithful variant), made feasible by the SQP's dynamics-only Newton step
-        (:meth:`~ghmpc.control.sqp.StructuredSQP.repair`); None if that does not give a
-        feasible point."""
-        near = watch.nearest
-        if not watch.stalled or near is None or not hasattr(self.solver, "repair"):
+    def _salvage(self, watches: list[IterateWatch], args: dict[str, object]
+                 ) -> tuple[dict, str] | None:
+        """A plan from IPOPT solves that did not converge (on the faithful model, the kinks of
+        its switches, where IPOPT cycles): the best feasible iterate of any of them (lowest
+        objective), or else their least violated iterate (within ``HANDOVER_NEAR``) made
+        feasible by the SQP's dynamics-only Newton step
+        (:meth:`~ghmpc.control.sqp.StructuredSQP.repair`). Returns the solution and its
+        status, or None."""
+        feasible = [(w, w.best) for w in watches if w.best is not None]
+        if feasible:
+            w, best = min(feasible, key=lambda c: c[1]["f"])
+            self._applied_primal = float(best["violation"])
+            how = "Objective_Stalled" if w.stalled else "Maximum_Iterations_Exceeded"
+            return w.solution(), f"{how} at iteration {best['iteration']}"
+        near = [w.nearest for w in watches if w.nearest is not None]
+        if not near or not hasattr(self.solver, "repair"):
             return None
-        fixed = self.solver.repair(x=near["x"], p=args["p"], lbx=args["lbx"], ubx=args["ubx"],
+        it = min(near, key=lambda n: n["violation"])
+        fixed = self.solver.repair(x=it["x"], p=args["p"], lbx=args["lbx"], ubx=args["ubx"],
                                    lbg=args["lbg"], ubg=args["ubg"])
         if fixed is None:
             return None
         self.stats["repaired"] = self.stats.get("repaired", 0) + 1
         self._applied_primal = float(fixed["primal_residual"])
-        return {"x": fixed["x"], "f": fixed["f"], "g": fixed["g"], "lam_x": near["lam_x"],
-                "lam_g": near["lam_g"]}
+        sol = {"x": fixed["x"], "f": fixed["f"], "g": fixed["g"], "lam_x": it["lam_x"],
+               "lam_g": it["lam_g"]}
+        return sol, f"Repaired (iterate {it['iteration']}, violation {it['violation']:.0e})"
 
     def planned_states(self) -> np.ndarray | None:
         """The physical states ``x_0 … x_N`` of the last applied plan, (N + 1, 11), or None

@@ -28,7 +28,7 @@ from ghmpc.control.nmpc.settings import FEASIBLE_TOL
 #: objective moving until the last few.
 STALL_WINDOW = 10
 #: Largest relative spread (of ``max(1, |f|)``) of the objective over the window of a stall.
-STALL_REL = 1e-6
+STALL_REL = 1e-8
 
 _SIZES = ("x", "f", "g", "lam_x", "lam_g", "lam_p")
 
