@@ -173,8 +173,9 @@ def test_iteration_cap_applies_only_feasible_iterates(model, weather):
 
         def at_cap(args, solver=None, real=real, feasible=feasible, mpc=capped):
             sol, _status, iters, _ok = real(args, solver)
-            if not feasible:  # no iterate of the solve met the constraints
-                mpc._watches[id(solver or mpc.solver)].best = None
+            if not feasible:  # no iterate of the solve met the constraints: forget them
+                mpc._watches[id(solver or mpc.solver)].arm(args["lbx"], args["ubx"],
+                                                           args["lbg"], args["ubg"])
             return sol, "Maximum_Iterations_Exceeded", iters, False
 
         capped._solve = at_cap

@@ -39,6 +39,12 @@ def test_best_is_the_lowest_objective_among_feasible_iterates():
     assert w.best["f"] == 3.0 and w.best["iteration"] == 3
     np.testing.assert_array_equal(w.best["x"], [0.1, 0.0])
     assert w.violation(np.array([0.0, 0.0]), np.array([0.6])) == pytest.approx(0.1)
+    # only the last window + 1 = 4 iterates count: the solver's settled region
+    for _ in range(3):
+        _see(w, [0.0, 0.0], 0.1, 0.9)  # infeasible
+    assert w.best["f"] == 4.0 and w.best["iteration"] == 4
+    _see(w, [0.0, 0.0], 0.1, 0.9)
+    assert w.best is None
     assert w.violation(np.array([np.nan, 0.0]), np.array([0.1])) == np.inf
 
 

@@ -6,15 +6,16 @@ solve can reach the kink of such a switch and cycle there: the objective stays p
 digits while the stationarity residual cannot fall below about 0.1 and the constraint
 violation alternates between 1e-11 and 1e-5, until the iteration cap ends it on whichever
 iterate came last. :class:`IterateWatch` is CasADi's ``iteration_callback`` of an IPOPT
-instance: it keeps the best feasible iterate of the solve (the lowest objective among the
-iterates that meet every bound and constraint within ``FEASIBLE_TOL``) and stops the solve
-once the objective has stalled over :data:`STALL_WINDOW` iterations with such an iterate in
-hand. The controller applies that iterate as a valid, suboptimal plan, counted apart from the
+instance: it keeps the best feasible iterate among the solve's last :data:`STALL_WINDOW` + 1
+(the lowest objective among those that meet every bound and constraint within
+``FEASIBLE_TOL``) and stops the solve once the objective has been flat over them with such an
+iterate among them. The controller applies that iterate as a valid, suboptimal plan, counted apart from the
 converged steps, instead of the last iterate or the shifted previous plan.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 from typing import Any
 
@@ -38,9 +39,12 @@ class IterateWatch(ca.Callback):
     ``ng`` constraints and ``np_`` parameters.
 
     :meth:`arm` before each solve (the bounds define feasibility); afterwards :attr:`best` is
-    the best feasible iterate (``x``, ``f``, ``g``, ``lam_x``, ``lam_g``, ``iteration``) or
-    ``None``, and :attr:`stalled` says whether the watch stopped the solve (IPOPT then
-    reports ``User_Requested_Stop``)."""
+    the best feasible iterate (``x``, ``f``, ``g``, ``lam_x``, ``lam_g``, ``iteration``,
+    ``violation``) among the solve's last ``window + 1`` iterates, or ``None``, and
+    :attr:`stalled` says whether the watch stopped the solve (IPOPT then reports
+    ``User_Requested_Stop``). Only the last iterates count: where the solver settled, not an
+    early feasible iterate far from the optimum (in the faithful 3-day quality run, IPOPT at
+    its cap had applied the iterate of its third iteration)."""
 
     def __init__(self, nx: int, ng: int, np_: int, *, window: int = STALL_WINDOW,
                  rel: float = STALL_REL, tol: float = FEASIBLE_TOL,
@@ -53,10 +57,8 @@ class IterateWatch(ca.Callback):
         #: least violation), for the caller to repair
         self.near_tol = near_tol
         self._bounds: tuple[np.ndarray, ...] | None = None
-        self.best: dict[str, Any] | None = None
-        self.nearest: dict[str, Any] | None = None
+        self._recent: deque[dict[str, Any]] = deque(maxlen=self.window + 1)
         self.stalled = False
-        self._f: list[float] = []
         #: (objective, violation) of each iterate of the last solve
         self.history: list[tuple[float, float]] = []
         self.construct("iterate_watch", {})
@@ -86,7 +88,8 @@ class IterateWatch(ca.Callback):
     def arm(self, lbx: Any, ubx: Any, lbg: Any, ubg: Any) -> None:
         """Forget the last solve; the next one is judged against these bounds."""
         self._bounds = tuple(np.asarray(b, float).ravel() for b in (lbx, ubx, lbg, ubg))
-        self.best, self.nearest, self.stalled, self._f, self.history = None, None, False, [], []
+        self._recent = deque(maxlen=self.window + 1)
+        self.stalled, self.history = False, []
 
     def violation(self, x: np.ndarray, g: np.ndarray) -> float:
         """The largest bound or constraint violation of an iterate (scaled units)."""
@@ -98,23 +101,35 @@ class IterateWatch(ca.Callback):
         return float(max(np.max(lbx - x, initial=0.0), np.max(x - ubx, initial=0.0),
                          np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0)))
 
+    @property
+    def best(self) -> dict[str, Any] | None:
+        """The feasible iterate of lowest objective among the last ``window + 1``."""
+        ok = [it for it in self._recent if it["violation"] <= self.tol]
+        return min(ok, key=lambda it: it["f"]) if ok else None
+
+    @property
+    def nearest(self) -> dict[str, Any] | None:
+        """With ``near_tol``: the least violated of the last ``window + 1`` iterates if its
+        violation is within ``near_tol``."""
+        if self.near_tol is None or not self._recent:
+            return None
+        it = min(self._recent, key=lambda it: it["violation"])
+        return it if it["violation"] <= self.near_tol else None
+
     def observe(self, x: np.ndarray, f: np.ndarray, g: np.ndarray, lam_x: np.ndarray,
                 lam_g: np.ndarray) -> bool:
-        """Record one iterate; True when the solve has stalled with a feasible iterate (or,
-        with ``near_tol``, a nearly feasible one) in hand."""
+        """Record one iterate; True when the solve has stalled (the objective flat over the
+        last ``window + 1`` iterates) with a feasible iterate among them (or, with
+        ``near_tol``, a nearly feasible one)."""
         fx = float(np.asarray(f).ravel()[0])
-        viol = self.violation(x, g)
-        self._f.append(fx)
+        viol = self.violation(x, g) if np.isfinite(fx) else float("inf")
         self.history.append((fx, viol))
-        it = len(self._f) - 1
-        if np.isfinite(fx) and viol <= self.tol and (self.best is None or fx < self.best["f"]):
-            self.best = _iterate(x, fx, g, lam_x, lam_g, it, viol)
-        if self.near_tol is not None and np.isfinite(fx) and viol <= self.near_tol and \
-                (self.nearest is None or viol < self.nearest["violation"]):
-            self.nearest = _iterate(x, fx, g, lam_x, lam_g, it, viol)
-        if (self.best is None and self.nearest is None) or len(self._f) <= self.window:
+        self._recent.append({"x": x.copy(), "f": fx, "g": g.copy(), "lam_x": lam_x.copy(),
+                             "lam_g": lam_g.copy(), "iteration": len(self.history) - 1,
+                             "violation": viol})
+        if len(self._recent) <= self.window or (self.best is None and self.nearest is None):
             return False
-        last = self._f[-(self.window + 1):]
+        last = [it["f"] for it in self._recent]
         if not all(np.isfinite(last)):
             return False
         self.stalled = max(last) - min(last) <= self.rel * max(1.0, abs(fx))
@@ -122,15 +137,10 @@ class IterateWatch(ca.Callback):
 
     def solution(self) -> dict[str, ca.DM]:
         """The best feasible iterate in the form of an ``nlpsol`` result."""
-        if self.best is None:
-            raise RuntimeError("no feasible iterate was seen")
-        return {k: ca.DM(self.best[k]) for k in ("x", "f", "g", "lam_x", "lam_g")}
-
-
-def _iterate(x: np.ndarray, f: float, g: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray,
-             iteration: int, violation: float) -> dict[str, Any]:
-    return {"x": x.copy(), "f": f, "g": g.copy(), "lam_x": lam_x.copy(), "lam_g": lam_g.copy(),
-            "iteration": iteration, "violation": violation}
+        best = self.best
+        if best is None:
+            raise RuntimeError("no feasible iterate among the last ones")
+        return {k: ca.DM(best[k]) for k in ("x", "f", "g", "lam_x", "lam_g")}
 
 
 __all__ = ["STALL_REL", "STALL_WINDOW", "IterateWatch"]
