@@ -231,3 +231,28 @@ def test_solvers_without_a_watch_apply_a_feasible_last_iterate_at_the_cap(model,
         out = sqp._attempt(args)
         assert out[4] is applied and out[3] is False
         assert out[1].endswith("(feasible iterate applied)") is applied
+
+
+def test_a_solver_error_is_not_salvaged(model, weather):
+    """Only a stall or the iteration cap lets a failed solve's iterates be applied: after a
+    solver error (here reported by both IPOPT solves of the hand-over) the step goes on to
+    the cold retry."""
+    from dataclasses import replace
+
+    mpc, x0, fc = _converged_fast_path(model, weather)
+    mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)  # the SQP hands the step over
+    handover, fallback = mpc._ipopt_solver("handover"), mpc._ipopt_solver()
+    real, calls = mpc._solve, []
+
+    def broken(args, solver=None):
+        sol, status, iters, ok = real(args, solver)
+        calls.append(solver)
+        if solver in (handover, fallback) and len(calls) <= 3:
+            return sol, "Restoration_Failed", iters, False
+        return sol, status, iters, ok
+
+    mpc._solve = broken  # type: ignore[method-assign]
+    dec = mpc.decide(1, x0, fc(1))
+    assert calls[1:] == [handover, fallback, fallback]  # the last: the cold retry
+    assert mpc.stats["retries"] == 1 and mpc.stats.get("repaired", 0) == 0
+    assert dec.converged and not dec.fallback  # the cold retry solved it

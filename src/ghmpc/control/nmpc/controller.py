@@ -517,11 +517,13 @@ class EconomicMPC:
         feasible by the SQP's dynamics-only Newton step
         (:meth:`~ghmpc.control.sqp.StructuredSQP.repair`). Returns the solution and its
         status, or None."""
+        # as for a single solve (_attempt): only a stall or the cap, not a solver error
+        watches = [w for w in watches if w.status.startswith(_APPLY_AFTER)]
         feasible = [(w, w.best) for w in watches if w.best is not None]
         if feasible:
             w, best = min(feasible, key=lambda c: c[1]["f"])
             self._applied_primal = float(best["violation"])
-            how = "Objective_Stalled" if w.stalled else "Maximum_Iterations_Exceeded"
+            how = "Objective_Stalled" if w.stalled else w.status
             return w.solution(), f"{how} at iteration {best['iteration']}"
         near = [w.nearest for w in watches if w.nearest is not None]
         if not near or not hasattr(self.solver, "repair"):
@@ -648,6 +650,8 @@ class EconomicMPC:
         if watch is not None:
             watch.arm(args["lbx"], args["ubx"], args["lbg"], args["ubg"])
         sol, status, iters, ok = self._solve(args, solver)
+        if watch is not None:
+            watch.status = status
         if ok or not may_apply:
             return sol, status, iters, ok, False
         if watch is not None and watch.best is not None and status.startswith(_APPLY_AFTER):

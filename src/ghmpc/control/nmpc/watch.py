@@ -59,6 +59,8 @@ class IterateWatch(ca.Callback):
         self._bounds: tuple[np.ndarray, ...] | None = None
         self._recent: deque[dict[str, Any]] = deque(maxlen=self.window + 1)
         self.stalled = False
+        #: the return status of the last solve (set by the caller)
+        self.status = ""
         #: (objective, violation) of each iterate of the last solve
         self.history: list[tuple[float, float]] = []
         self.construct("iterate_watch", {})
@@ -89,7 +91,7 @@ class IterateWatch(ca.Callback):
         """Forget the last solve; the next one is judged against these bounds."""
         self._bounds = tuple(np.asarray(b, float).ravel() for b in (lbx, ubx, lbg, ubg))
         self._recent = deque(maxlen=self.window + 1)
-        self.stalled, self.history = False, []
+        self.stalled, self.history, self.status = False, [], ""
 
     def violation(self, x: np.ndarray, g: np.ndarray) -> float:
         """The largest bound or constraint violation of an iterate (scaled units)."""
