@@ -132,7 +132,9 @@ def test_greenhouse_to_kpis_downloads_and_reload(page, sync_api):
     _number(page, "Horizon [steps]", 6)
     expect(page.get_by_text("29 steps of 300 s", exact=False)).to_be_visible()
     page.get_by_role("button", name="▶ Run").click()
-    expect(page.get_by_text(EARLY_PHASE).first).to_be_visible(timeout=30_000)
+    # the first run of a fresh server waits in the queue until the pool's workers are up
+    # (over 30 s in a CI run of the whole suite; the page says "queued" meanwhile)
+    expect(page.get_by_text(EARLY_PHASE).first).to_be_visible(timeout=RUN_TIMEOUT_MS)
     expect(page.get_by_text("finished in", exact=False)).to_be_visible(timeout=RUN_TIMEOUT_MS)
     # results: the paper's KPI table
     page.get_by_role("tab", name="Results").click()
