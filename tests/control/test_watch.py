@@ -10,7 +10,7 @@ import pytest
 
 from ghmpc.control.base import Forecast
 from ghmpc.control.nempc import FEASIBLE_TOL, EconomicMPC, MPCSettings
-from ghmpc.control.nmpc.watch import IterateWatch
+from ghmpc.control.nmpc.watch import STALL_REL, STALL_WINDOW, IterateWatch
 from ghmpc.model import GreenhouseModel
 from ghmpc.sim.openloop import initial_state
 from ghmpc.sim.scenario import DEFAULT_START, prepare_weather
@@ -140,7 +140,12 @@ def test_a_stalled_solve_applies_its_best_feasible_iterate(model, weather, solve
     sqp_iterations = 1 + 3 if solver == "hpipm" else 0  # and the failed warm hand-over
     assert dec.iterations == sqp_iterations + max(2, w.best["iteration"])
     np.testing.assert_array_equal(mpc._warm["x"], w.best["x"])
-    assert mpc.decide(2, x0, fc(2)).status
+    # the status names the kind only (a run counts statuses): no iteration in it
+    assert not any(ch.isdigit() for ch in dec.status), dec.status
+    # with the watch as shipped, the next step converges from that plan
+    w.window, w.rel = STALL_WINDOW, STALL_REL
+    nxt = mpc.decide(2, x0, fc(2))
+    assert nxt.converged and not nxt.fallback, nxt.status
 
 
 def _converged_fast_path(model, weather):
@@ -169,18 +174,17 @@ def test_sqp_repair_makes_a_nearly_feasible_plan_feasible(model, weather):
     controls = np.r_[[np.arange(lay.w(k).start, lay.w(k).start + 4) for k in range(6)]].ravel()
     states = np.r_[[np.arange(lay.z(k).start, lay.z(k).start + 11) for k in range(1, 7)]]
     bent[states.ravel()] += 1e-4 * rng.standard_normal(states.size)
-    assert mpc.solver.repair(x=bent, p=p, **args) is not None
     fixed = mpc.solver.repair(x=bent, p=p, **args)
     assert fixed["primal_residual"] <= 1e-6
     held = np.clip(bent, args["lbx"], args["ubx"])[controls]  # within their bounds
     np.testing.assert_array_equal(fixed["x"][controls], held)
     ref = mpc.solver.repair(x=w, p=p, **args)
     assert fixed["f"] == pytest.approx(ref["f"], abs=1e-5)
-    # a plan far from any solution of its dynamics is not called repaired
+    # a plan far from any solution of its dynamics (states off by 50 K) is not repaired in
+    # one Newton step: the step is refused rather than returned short of the tolerance
     wild = w.copy()
     wild[states.ravel()] += 5.0 * rng.standard_normal(states.size)
-    out = mpc.solver.repair(x=wild, p=p, **args)
-    assert out is None or out["primal_residual"] <= 1e-6
+    assert mpc.solver.repair(x=wild, p=p, **args) is None
 
 
 def test_ipopt_solves_with_no_feasible_iterate_are_repaired(model, weather):
@@ -195,15 +199,20 @@ def test_ipopt_solves_with_no_feasible_iterate_are_repaired(model, weather):
     for w in watches:
         w.window, w.rel, w.tol = 0, np.inf, -1.0  # stalled at once, nothing counts as feasible
     dec = mpc.decide(1, x0, fc(1))
-    assert dec.status.startswith("Repaired (iterate"), dec.status
+    assert dec.status.startswith("Repaired (feasible iterate applied)"), dec.status
     assert "feasible iterate applied" in dec.status and "warm IPOPT" in dec.status
     assert not dec.converged and not dec.fallback
     assert mpc.stats["repaired"] == 1 and mpc.stats["suboptimal"] == 1
     assert mpc.stats.get("retries", 0) == 0
     assert all(w.best is None and w.nearest is not None for w in watches)
     assert dec.info["kkt_primal"] <= FEASIBLE_TOL
+    # the least violated iterate of the two solves, its controls held by the repair
     chosen = min((w.nearest for w in watches), key=lambda n: n["violation"])
-    assert f"violation {chosen['violation']:.0e}" in dec.status
+    lay = mpc._layout
+    for k in range(lay.n):
+        u = slice(lay.w(k).start, lay.w(k).start + 4)
+        np.testing.assert_array_equal(mpc._warm["x"][u],
+                                      np.clip(chosen["x"][u], mpc._lbw[u], mpc._ubw[u]))
 
 
 def test_solvers_without_a_watch_apply_a_feasible_last_iterate_at_the_cap(model, weather):

@@ -49,6 +49,7 @@ import casadi as ca
 import numpy as np
 
 from ghmpc.control import sqp_kernels as kernels
+from ghmpc.control.nmpc.watch import max_violation
 
 
 @dataclass(frozen=True)
@@ -446,7 +447,7 @@ class StructuredSQP:
         """The point after :func:`~ghmpc.control.sqp_kernels.feasibility_sweep` (states and
         dependent variables moved, free controls held) with its multipliers and residuals, if
         it meets both tolerances; None otherwise (the iterate is kept)."""
-        swept = self._sweep(w, ev, p, lbg, ubg, lbx, ubx)
+        swept = self._sweep(w, ev, p, lbx, ubx, lbg, ubg)
         if swept is None:
             return None
         w_s, ev_s = swept
@@ -472,18 +473,17 @@ class StructuredSQP:
         ev = self._evaluate(w, p)
         if not np.all(np.isfinite(ev["g"])):
             return None
-        swept = self._sweep(w, ev, p, lbg, ubg, lbx, ubx)
+        swept = self._sweep(w, ev, p, lbx, ubx, lbg, ubg)
         if swept is None:
             return None
         w_s, ev_s = swept
-        zeros_g, zeros_x = np.zeros(self.n * self.ng), np.zeros(self.nv)
-        pr, _ = self._residuals(w_s, ev_s, zeros_g, zeros_x, lbx, ubx, lbg, ubg)
+        pr = max_violation(w_s, ev_s["g"], lbx, ubx, lbg, ubg)
         if pr > self.opt.tol_pr:
             return None
         return {"x": w_s, "f": self._objective(ev_s), "g": ev_s["g"], "primal_residual": pr}
 
-    def _sweep(self, w: np.ndarray, ev: dict[str, Any], p: np.ndarray, lbg: np.ndarray,
-               ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray
+    def _sweep(self, w: np.ndarray, ev: dict[str, Any], p: np.ndarray, lbx: np.ndarray,
+               ubx: np.ndarray, lbg: np.ndarray, ubg: np.ndarray
                ) -> tuple[np.ndarray, dict[str, Any]] | None:
         """The point after one feasibility sweep from ``w`` and its evaluation, or None when
         the sweep fails or gives non-finite values."""

@@ -43,7 +43,7 @@ from ghmpc.control.nmpc.nlp import HorizonNLP, Layout
 from ghmpc.control.nmpc.settings import FEASIBLE_TOL, SLACK_UNIT, SUCCESS, MPCSettings
 from ghmpc.control.nmpc.solvers import make_solver
 from ghmpc.control.nmpc.transcription import make_transcription
-from ghmpc.control.nmpc.watch import IterateWatch
+from ghmpc.control.nmpc.watch import IterateWatch, max_violation
 from ghmpc.control.scaling import SCALING
 from ghmpc.errors import ParameterError, check_range
 from ghmpc.model.climate import T_K
@@ -59,8 +59,8 @@ APPLIED = " (feasible iterate applied)"
 #: IPOPT statuses after which the best feasible iterate of the solve is applied: the watch's
 #: stall stop and the iteration cap (a cold restart there usually ends at the same cap)
 _APPLY_AFTER = ("User_Requested_Stop", "Maximum_Iterations_Exceeded")
-#: Largest constraint violation of an iterate of the fast path's IPOPT solves that may be
-#: repaired when no iterate was feasible (the SQP's iterates handed over are within 1e-3)
+#: Largest constraint violation of an SQP iterate that warm-starts the hand-over IPOPT, and of
+#: an iterate of the fast path's IPOPT solves that may be repaired when none was feasible
 HANDOVER_NEAR = 1e-3
 
 
@@ -487,7 +487,7 @@ class EconomicMPC:
         the warm start fails. When neither converges, the best feasible iterate either passed
         is applied, or else their least violated iterate, repaired (:meth:`_salvage`)."""
         self.stats["ipopt_fallbacks"] = self.stats.get("ipopt_fallbacks", 0) + 1
-        near = float(self.solver.stats().get("primal_residual", np.inf)) <= 1e-3
+        near = float(self.solver.stats().get("primal_residual", np.inf)) <= HANDOVER_NEAR
         iters, watches = 0, []
         if near and sol is not None and np.all(np.isfinite(np.asarray(sol["x"]))):
             warm = {**args, "x0": np.asarray(sol["x"]), "lam_x0": np.asarray(sol["lam_x"]),
@@ -509,24 +509,24 @@ class EconomicMPC:
                 return sol, f"{how} (IPOPT after SQP: {status})", iters, False, True
         return sol, f"{how} (IPOPT after SQP: {status})", iters, ok, False
 
-    def _salvage(self, watches: list[IterateWatch], args: dict[str, object]
-                 ) -> tuple[dict, str] | None:
+    def _salvage(self, watches: list[IterateWatch], args: dict[str, object],
+                 repair: bool = True) -> tuple[dict, str] | None:
         """A plan from IPOPT solves that did not converge (on the faithful model, the kinks of
         its switches, where IPOPT cycles): the best feasible iterate of any of them (lowest
         objective), or else their least violated iterate (within ``HANDOVER_NEAR``) made
         feasible by the SQP's dynamics-only Newton step
-        (:meth:`~ghmpc.control.sqp.StructuredSQP.repair`). Returns the solution and its
-        status, or None."""
+        (:meth:`~ghmpc.control.sqp.StructuredSQP.repair`; not with ``repair=False``). Returns
+        the solution and its status, or None. The iteration of the applied iterate is left
+        out of the status, which a run counts by kind (``status_counts``)."""
         # as for a single solve (_attempt): only a stall or the cap, not a solver error
         watches = [w for w in watches if w.status.startswith(_APPLY_AFTER)]
         feasible = [(w, w.best) for w in watches if w.best is not None]
         if feasible:
             w, best = min(feasible, key=lambda c: c[1]["f"])
             self._applied_primal = float(best["violation"])
-            how = "Objective_Stalled" if w.stalled else w.status
-            return w.solution(), f"{how} at iteration {best['iteration']}"
+            return w.solution(), "Objective_Stalled" if w.stalled else w.status
         near = [w.nearest for w in watches if w.nearest is not None]
-        if not near or not hasattr(self.solver, "repair"):
+        if not repair or not near or not hasattr(self.solver, "repair"):
             return None
         it = min(near, key=lambda n: n["violation"])
         fixed = self.solver.repair(x=it["x"], p=args["p"], lbx=args["lbx"], ubx=args["ubx"],
@@ -537,7 +537,7 @@ class EconomicMPC:
         self._applied_primal = float(fixed["primal_residual"])
         sol = {"x": fixed["x"], "f": fixed["f"], "g": fixed["g"], "lam_x": it["lam_x"],
                "lam_g": it["lam_g"]}
-        return sol, f"Repaired (iterate {it['iteration']}, violation {it['violation']:.0e})"
+        return sol, "Repaired"
 
     def planned_states(self) -> np.ndarray | None:
         """The physical states ``x_0 … x_N`` of the last applied plan, (N + 1, 11), or None
@@ -568,14 +568,9 @@ class EconomicMPC:
         constraint and bound within ``FEASIBLE_TOL`` (scaled units)."""
         if sol is None or not status.startswith("Maximum_Iterations_Exceeded"):
             return False
-        w = np.array(sol["x"]).ravel()
-        g = np.array(sol["g"]).ravel()
-        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(g))):
-            return False
-        viol = max(float(np.max(np.maximum(self._lbg - g, 0.0), initial=0.0)),
-                   float(np.max(np.maximum(g - self._ubg, 0.0), initial=0.0)),
-                   float(np.max(np.maximum(np.asarray(args["lbx"]) - w, 0.0), initial=0.0)),
-                   float(np.max(np.maximum(w - np.asarray(args["ubx"]), 0.0), initial=0.0)))
+        viol = max_violation(np.array(sol["x"]).ravel(), np.array(sol["g"]).ravel(),
+                             np.asarray(args["lbx"]), np.asarray(args["ubx"]), self._lbg,
+                             self._ubg)
         return viol <= FEASIBLE_TOL
 
     def _shadow_prices(self, lam_g: np.ndarray, w: np.ndarray, d0: np.ndarray
@@ -654,12 +649,9 @@ class EconomicMPC:
             watch.status = status
         if ok or not may_apply:
             return sol, status, iters, ok, False
-        if watch is not None and watch.best is not None and status.startswith(_APPLY_AFTER):
-            best = watch.best
-            self._applied_primal = best["violation"]
-            how = "Objective_Stalled" if watch.stalled else status
-            return (watch.solution(), f"{how} at iteration {best['iteration']}{APPLIED}",
-                    iters, False, True)
+        salvaged = self._salvage([watch], args, repair=False) if watch is not None else None
+        if salvaged is not None:
+            return salvaged[0], f"{salvaged[1]}{APPLIED}", iters, False, True
         if watch is not None and watch.stalled:  # flat, nothing feasible: see _hand_over
             return sol, "Objective_Stalled (no feasible iterate)", iters, False, False
         if watch is None and self._feasible_at_cap(sol, status, args):

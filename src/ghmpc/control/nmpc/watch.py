@@ -9,8 +9,8 @@ iterate came last. :class:`IterateWatch` is CasADi's ``iteration_callback`` of a
 instance: it keeps the best feasible iterate among the solve's last :data:`STALL_WINDOW` + 1
 (the lowest objective among those that meet every bound and constraint within
 ``FEASIBLE_TOL``) and stops the solve once the objective has been flat over them with such an
-iterate among them. The controller applies that iterate as a valid, suboptimal plan, counted apart from the
-converged steps, instead of the last iterate or the shifted previous plan.
+iterate among them. The controller applies that iterate as a valid, suboptimal plan, counted
+apart from the converged steps, instead of the last iterate or the shifted previous plan.
 """
 
 from __future__ import annotations
@@ -31,7 +31,16 @@ STALL_WINDOW = 10
 #: Largest relative spread (of ``max(1, |f|)``) of the objective over the window of a stall.
 STALL_REL = 1e-8
 
-_SIZES = ("x", "f", "g", "lam_x", "lam_g", "lam_p")
+
+
+def max_violation(x: np.ndarray, g: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
+                  lbg: np.ndarray, ubg: np.ndarray) -> float:
+    """The largest bound or constraint violation of a point (scaled units; inf when it is not
+    finite): the measure ``FEASIBLE_TOL`` is held against."""
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(g))):
+        return float("inf")
+    return float(max(np.max(lbx - x, initial=0.0), np.max(x - ubx, initial=0.0),
+                     np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0)))
 
 
 class IterateWatch(ca.Callback):
@@ -86,8 +95,10 @@ class IterateWatch(ca.Callback):
 
     def eval_buffer(self, arg: Sequence[Any], res: Sequence[Any]) -> int:
         """Called by IPOPT after each iteration (iteration 0 is the starting point) with its
-        iterate as raw buffers (read in place: converting the five vectors to numpy arrays
-        cost 0.3 ms an iteration, 10 % of an IPOPT step, measured); writes 1 to stop."""
+        iterate as raw buffers, read in place and copied only for candidate iterates (a
+        version converting all five vectors to numpy cost 0.45 ms an iteration against
+        0.11-0.13 ms, about 10 % of an IPOPT step against 2 %, in a probe); writes 1 to
+        stop."""
         x, f, g, lam_x, lam_g = (np.frombuffer(a, dtype=np.float64) for a in arg[:5])
         np.frombuffer(res[0], dtype=np.float64)[0] = 1.0 if self.observe(x, f, g, lam_x,
                                                                          lam_g) else 0.0
@@ -104,11 +115,7 @@ class IterateWatch(ca.Callback):
         """The largest bound or constraint violation of an iterate (scaled units)."""
         if self._bounds is None:
             raise RuntimeError("IterateWatch.arm() must be called before a solve")
-        lbx, ubx, lbg, ubg = self._bounds
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(g))):
-            return float("inf")
-        return float(max(np.max(lbx - x, initial=0.0), np.max(x - ubx, initial=0.0),
-                         np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0)))
+        return max_violation(x, g, *self._bounds)
 
     @property
     def best(self) -> dict[str, Any] | None:
@@ -154,4 +161,4 @@ class IterateWatch(ca.Callback):
         return {k: ca.DM(best[k]) for k in ("x", "f", "g", "lam_x", "lam_g")}
 
 
-__all__ = ["STALL_REL", "STALL_WINDOW", "IterateWatch"]
+__all__ = ["STALL_REL", "STALL_WINDOW", "IterateWatch", "max_violation"]
