@@ -41,7 +41,9 @@ def summarise(folder: Path) -> dict[str, object]:
                 "solve_mean_ms": 1e3 * solver["solve_time_mean_s"],
                 "converged_share": solver["converged_share"],
                 "handed_to_ipopt": sum(n for s, n in counts.items() if "after SQP" in s),
-                "shifted_plan_applied": sum(n for s, n in counts.items() if "cold retry" in s),
+                # the run's own counts (a cold retry may also end converged or applied)
+                "shifted_plan_applied": int(solver["fallbacks"]),
+                "suboptimal_applied": int(solver.get("suboptimal_applied", 0)),
             })
         runs[f"{kpis_file.parent.parent.name}/{kpis_file.parent.name}"] = row
     wall_min = float(results["wall_s"]) / 60.0
