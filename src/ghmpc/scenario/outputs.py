@@ -176,8 +176,8 @@ def _solver_summary(sv: dict[str, Any]) -> pd.DataFrame:
     rows = [
         ("steps", f"{sv.get('steps', 0):,}"),
         ("converged (stated tolerance met)", "" if conv is None else f"{100 * conv:.1f} %"),
-        ("applied without meeting it (acceptable level, or the best feasible iterate of a solve "
-         "that stalled or reached its iteration cap)",
+        ("applied without meeting it (acceptable level, the best feasible iterate of a solve "
+         "that stalled or reached its iteration cap, or a repaired one)",
          f"{sv.get('suboptimal_applied', 0)}"),
         ("fallbacks (shifted previous plan)", f"{sv.get('fallbacks', 0)}"),
         ("solve time median / p95 / max [ms]",
