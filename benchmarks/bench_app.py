@@ -3,7 +3,8 @@ a real browser (Debian chromium driven by Playwright) against ``ghmpc app`` on 1
 
 Measures, from the click on Run: when the page reports the run finished, and when the results
 (the KPI table and the first result chart) are drawn after switching to the Results tab; and
-the server-side wall time of the run as the app reports it. Writes benchmarks/results/app.json.
+the server-side wall time of the run as the app reports it, and the CPU seconds the browser,
+the web server and the run workers used meanwhile. Writes benchmarks/results/app.json.
 
 Run: .venv/bin/python benchmarks/bench_app.py [--days 1] [--dt 120] [--horizon 30]
 """
@@ -23,6 +24,32 @@ from ghmpc.app.server import CHROMIUM, CHROMIUM_ARGS, serve_app
 from ghmpc.scenario.spec import ControlSpec
 
 OUT = Path(__file__).parent / "results" / "app.json"
+
+def cpu_seconds() -> dict[str, float]:
+    """CPU seconds used so far by the browser's renderer and its other processes, the
+    Streamlit server and the run pool's worker processes (psutil, installed with dask's
+    distributed; empty without it)."""
+    try:
+        import psutil
+    except ImportError:
+        return {}
+    out = {"browser_renderer": 0.0, "browser_other": 0.0, "web_server": 0.0, "run_workers": 0.0}
+    for proc in psutil.process_iter(["cmdline", "cpu_times"]):
+        cmd = " ".join(proc.info["cmdline"] or [])
+        times = proc.info["cpu_times"]
+        if times is None:
+            continue
+        if "chromium" in cmd:
+            kind = "browser_renderer" if "--type=renderer" in cmd else "browser_other"
+        elif "streamlit" in cmd:
+            kind = "web_server"
+        elif "spawn_main" in cmd:  # the dask LocalCluster's worker processes
+            kind = "run_workers"
+        else:
+            continue
+        out[kind] += times.user + times.system
+    return out
+
 
 def bench(days: float, dt: float, horizon: int) -> dict[str, object]:
     from playwright.sync_api import expect, sync_playwright
@@ -54,11 +81,13 @@ def bench(days: float, dt: float, horizon: int) -> dict[str, object]:
                     page.wait_for_timeout(500)
                 n_steps = max(1, round(days * 86400 / dt))
                 expect(page.get_by_text(f"{n_steps} steps of {dt:g} s", exact=False)).to_be_visible()
+                cpu_before = cpu_seconds()
                 t_click = time.perf_counter()
                 page.get_by_role("button", name="▶ Run").click()
                 done = page.get_by_text("finished in", exact=False)
                 expect(done).to_be_visible(timeout=1_800_000)
                 t_finished = time.perf_counter()
+                cpu_after = cpu_seconds()
                 message = done.inner_text()
                 page.get_by_role("tab", name="Results").click()
                 panel = page.get_by_role("tabpanel", name="Results")
@@ -80,6 +109,10 @@ def bench(days: float, dt: float, horizon: int) -> dict[str, object]:
         "click_to_plotted_results_s": t_plotted - t_click,
         "app_reported_wall": reported.group(1).strip() if reported else message,
         "per_step_ms": (t_finished - t_click) / n_steps * 1000.0,
+        # who used the 2 cores from the click to the finished message (browser, web server,
+        # run workers): on this machine the browser shares them with the server
+        "cpu_s_click_to_finished": {k: round(cpu_after.get(k, 0.0) - v, 2)
+                                    for k, v in cpu_before.items()},
         "note": "includes the controller build, weather/prices and the page's 1-s polling of "
                 "the background run",
     }

@@ -5,8 +5,8 @@ on 2 workers, target <= 10 min.
 Runs ``ghmpc reproduce table --days 15 --controllers none,nempc,nempc-money,rule`` as a user
 does (a subprocess, output to a file) into a temporary folder, or, with ``--from DIR``, reads a
 finished run of that command; writes the command's own wall time (its ``results.json``) and
-each run's wall time and solver figures (its ``kpis.json``) to
-benchmarks/results/table.json.
+each run's wall time and solver figures (its ``kpis.json``), and its solve time split by kind
+of step (its trajectory), to benchmarks/results/table.json.
 
 Run: .venv/bin/python benchmarks/bench_table.py [--from DIR] [--workers 2]
 """
@@ -27,6 +27,25 @@ CONTROLLERS = "none,nempc,nempc-money,rule"
 TARGET_MIN = 10.0
 
 
+def solve_split(trajectory: Path) -> dict[str, object]:
+    """The run's solve time [s] by kind of step, from its trajectory's solver columns: solved by
+    the structured SQP itself, handed to IPOPT after it (the SQP's attempt included), and the
+    rest (IPOPT start, cold retries, solver errors): where a faster path would save time."""
+    if not trajectory.exists():
+        return {}
+    import pandas as pd
+
+    f = pd.read_parquet(trajectory, columns=["solve_time_s", "solver_status"]).dropna()
+    status = f["solver_status"].astype(str)
+    kind = pd.Series("other", index=f.index)
+    kind[status == "Solve_Succeeded"] = "sqp"
+    kind[status.str.contains("after SQP", regex=False)] = "handed_to_ipopt"
+    by = f["solve_time_s"].groupby(kind).agg(["sum", "count", "mean"])
+    return {"solve_s_by_kind": {k: {"sum_s": float(r["sum"]), "steps": int(r["count"]),
+                                    "mean_ms": 1e3 * float(r["mean"])}
+                                for k, r in by.iterrows()}}
+
+
 def summarise(folder: Path) -> dict[str, object]:
     results = json.loads((folder / "results.json").read_text())
     runs: dict[str, object] = {}
@@ -45,6 +64,7 @@ def summarise(folder: Path) -> dict[str, object]:
                 "shifted_plan_applied": int(solver["fallbacks"]),
                 "suboptimal_applied": int(solver.get("suboptimal_applied", 0)),
             })
+            row.update(solve_split(kpis_file.parent / "trajectory.parquet"))
         runs[f"{kpis_file.parent.parent.name}/{kpis_file.parent.name}"] = row
     wall_min = float(results["wall_s"]) / 60.0
     commit = [line.split(":", 1)[1].strip() for line in
