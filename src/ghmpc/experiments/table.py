@@ -164,11 +164,34 @@ def relative_changes(kpis: Mapping[str, Mapping[str, Any]]) -> list[dict[str, An
     return rows
 
 
+#: Minutes of each 15-day run at 120 s on this project's 2-core machine, 2 at a time
+#: (benchmarks/results/table.json at 550e5d1): the order the table runs them in, longest first,
+#: so that the makespan on two workers is close to half the total. With the order of the runs
+#: before (the corrected NMPCs first), the two money-only runs followed each other on one
+#: worker: 14.0 min where this order gives 13.1. An NMPC not listed counts as its variant's
+#: ``nempc``.
+RUN_MINUTES: dict[tuple[str, str], float] = {
+    ("faithful", "nempc-money"): 6.8, ("corrected", "nempc-money"): 6.8,
+    ("faithful", "nempc"): 6.3, ("corrected", "nempc"): 4.3,
+    ("corrected", "rule"): 0.3, ("faithful", "rule"): 0.2,
+    ("corrected", "none"): 0.1, ("faithful", "none"): 0.05,
+}
+
+
+def run_priority(variant: str, name: str) -> int:
+    """The grid priority of the table's run ``(variant, name)``: tenths of its expected
+    minutes (:data:`RUN_MINUTES`), so that longer runs start first."""
+    minutes = RUN_MINUTES.get((variant, name))
+    if minutes is None:
+        nmpc = TABLE_CONTROLLERS.get(name, {}).get("controller") == "nempc"
+        minutes = RUN_MINUTES[(variant, "nempc" if nmpc else "none")]
+    return int(round(10 * minutes))
+
+
 def table_points(variants: Sequence[str] = VARIANTS,
                  controllers: Sequence[str] = tuple(TABLE_CONTROLLERS)) -> list[GridPoint]:
     """The table's grid: one point ``(variant, controller)`` per pair a controller runs in,
-    NMPC first (the corrected model's NMPC takes about 1.5x the faithful one's: longest first,
-    the makespan on two workers is then close to half the total)."""
+    the longest runs first (:func:`run_priority`)."""
     points = []
     for variant in variants:
         if variant not in VARIANTS:
@@ -179,8 +202,7 @@ def table_points(variants: Sequence[str] = VARIANTS,
             if variant not in CONTROLLER_VARIANTS.get(name, VARIANTS):
                 continue
             over = {"variant": variant, **TABLE_CONTROLLERS[name]}
-            prio = (20 if variant == "corrected" else 10) if over["controller"] == "nempc" else 0
-            points.append(GridPoint((variant, name), over, prio))
+            points.append(GridPoint((variant, name), over, run_priority(variant, name)))
     return points
 
 
