@@ -29,8 +29,10 @@ TARGET_MIN = 10.0
 
 def solve_split(trajectory: Path) -> dict[str, object]:
     """The run's solve time [s] by kind of step, from its trajectory's solver columns: solved by
-    the structured SQP itself, handed to IPOPT after it (the SQP's attempt included), and the
-    rest (IPOPT start, cold retries, solver errors): where a faster path would save time."""
+    the structured SQP itself (``sqp``: a converged step of the default fast path; the table
+    runs no other NMPC solver), handed to IPOPT after it (the SQP's attempt included), and the
+    rest (IPOPT start, cold retries, solver errors, and a rule controller's own decisions):
+    where a faster path would save time."""
     if not trajectory.exists():
         return {}
     import pandas as pd

@@ -168,8 +168,8 @@ def relative_changes(kpis: Mapping[str, Mapping[str, Any]]) -> list[dict[str, An
 #: (benchmarks/results/table.json at 550e5d1): the order the table runs them in, longest first,
 #: so that the makespan on two workers is close to half the total. With the order of the runs
 #: before (the corrected NMPCs first), the two money-only runs followed each other on one
-#: worker: 14.0 min where this order gives 13.1. An NMPC not listed counts as its variant's
-#: ``nempc``.
+#: worker (measured 14.0 min; 13.6 in this order, whose makespan on these minutes is 13.1).
+#: An NMPC not listed counts as its variant's ``nempc``.
 RUN_MINUTES: dict[tuple[str, str], float] = {
     ("faithful", "nempc-money"): 6.8, ("corrected", "nempc-money"): 6.8,
     ("faithful", "nempc"): 6.3, ("corrected", "nempc"): 4.3,
