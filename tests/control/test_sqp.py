@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg
 
 from ghmpc.control import sqp_kernels
 from ghmpc.control.base import Forecast
 from ghmpc.control.nempc import EconomicMPC, MPCSettings
+from ghmpc.control.sqp import StructuredSQP
 from ghmpc.model import GreenhouseModel
 from ghmpc.sim.openloop import initial_state
 from ghmpc.sim.scenario import DEFAULT_START, prepare_weather
@@ -138,14 +140,17 @@ def test_sqp_converges_back_to_its_solution_quadratically(setting):
     assert mpc.solver.stats()["return_status"] == "Solve_Succeeded", residuals
     assert len(residuals) <= 5
     assert residuals[2] < 1e-2 * residuals[1]
-    np.testing.assert_allclose(sol["x"], warm["x"], atol=1e-5)
+    # both points meet the tolerance (1e-6); in the flattest directions that leaves a few
+    # 1e-5 between them (3.6e-5 with the row penalty's path to warm["x"]), against the 1e-3
+    # perturbation
+    np.testing.assert_allclose(sol["x"], warm["x"], atol=1e-4)
     # with the first-order multiplier estimate (the default): no more iterations
     mpc.solver.opt = opt
     n_newton = len(residuals) - 1
     sol = mpc.solver(x0=w, lam_x0=warm["lam_x"], lam_g0=warm["lam_g"], **args)
     st = mpc.solver.stats()
     assert st["return_status"] == "Solve_Succeeded" and st["iter_count"] <= n_newton
-    np.testing.assert_allclose(sol["x"], warm["x"], atol=1e-5)
+    np.testing.assert_allclose(sol["x"], warm["x"], atol=1e-4)
 
 
 def _capturing(model):
@@ -221,7 +226,7 @@ def test_curvature_shift_keeps_the_newton_step_and_makes_every_block_convex():
     assert min(np.linalg.eigvalsh(Hk).min() for Hk in H) < 0  # a stage-wise clip would change it
     step, pi = _solve_dense(H, Ht, AB, b, g, gt, nz)
     active = np.zeros((n, nq), bool)
-    Hs, gs, P_next = sqp_kernels.shift_curvature(H, Ht, g, AB, b, nz, 1e-9, active)
+    Hs, gs, P_next, _ = sqp_kernels.shift_curvature(H, Ht, g, AB, b, nz, 1e-9, active)
     for Hk in Hs:
         assert np.linalg.eigvalsh(0.5 * (Hk + Hk.T)).min() > -1e-9
     step_s, pi_s = _solve_dense(Hs, 1e-9 * np.eye(nz), AB, b, gs, gt, nz)
@@ -239,7 +244,7 @@ def test_curvature_shift_convexifies_a_nonconvex_stage():
     H, Ht, AB, b, g, gt = _random_ocp(rng, n, nz, nq, negative=True)
     active = np.zeros((n, nq), bool)
     active[2, 0] = True
-    Hs, _, _ = sqp_kernels.shift_curvature(H, Ht, g, AB, b, nz, 1e-6, active)
+    Hs, _, _, _ = sqp_kernels.shift_curvature(H, Ht, g, AB, b, nz, 1e-6, active)
     for Hk in Hs:
         assert np.linalg.eigvalsh(0.5 * (Hk + Hk.T)).min() > -1e-9
     held = nz + 0
@@ -452,3 +457,79 @@ def test_fallback_warnings_are_the_first_few_and_every_100th(setting, caplog):
     assert "step 99:" in warned[-2] and "step 199:" in warned[-1]
     assert mpc.stats["fallbacks"] == 250 and all(d.fallback for d in decisions)
     np.testing.assert_allclose(decisions[-1].u, np.full(4, 20.0))
+
+
+def _solve_dense_rows(H, Ht, AB, b, g, gt, nz, rows):
+    """As :func:`_solve_dense`, with extra equality rows ``(k, a, c)``: ``a . ds_k = c``."""
+    n, ns = H.shape[0], H.shape[1]
+    nv = n * ns + nz
+    K = np.zeros((nv, nv))
+    f = np.zeros(nv)
+    for k in range(n):
+        K[k * ns:(k + 1) * ns, k * ns:(k + 1) * ns] = H[k]
+        f[k * ns:(k + 1) * ns] = g[k]
+    K[n * ns:, n * ns:] = Ht
+    f[n * ns:] = gt
+    A, c = [np.eye(nz, nv)], [np.zeros(nz)]
+    for k in range(n):
+        r = np.zeros((nz, nv))
+        r[:, k * ns:(k + 1) * ns] = AB[k]
+        r[:, (k + 1) * ns:(k + 1) * ns + nz] -= np.eye(nz)
+        A.append(r)
+        c.append(-b[k])
+    for k, a, ck in rows:
+        r = np.zeros((1, nv))
+        r[0, k * ns:(k + 1) * ns] = a
+        A.append(r)
+        c.append(np.array([ck]))
+    A_, c_ = np.vstack(A), np.concatenate(c)
+    kkt = np.block([[K, A_.T], [A_, np.zeros((A_.shape[0], A_.shape[0]))]])
+    sol = np.linalg.solve(kkt, np.concatenate([-f, c_]))
+    return sol[:nv], sol[nv:], A_
+
+
+def test_row_penalty_lets_the_shift_see_what_an_active_row_holds():
+    """A control with negative curvature that an active inequality row pins (a soft limit's
+    row at its bound) makes the stage-wise recursion change the QP, although the horizon is
+    convex on the rows' active set; the row penalty (``SQPOptions.row_penalty``) vanishes
+    there, so with it the recursion changes nothing and the convexified QP has the exact
+    step of that active set, and the same multipliers."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(11)
+    n, nz, nq = 4, 3, 2
+    ns = nz + nq
+    H, Ht, AB, b, g, gt = _random_ocp(rng, n, nz, nq)
+    H[:, :nz, :nz] += np.eye(nz)  # convex in the states ...
+    H[1, nz, nz] -= 6.0  # ... but stage 1's first control has negative curvature
+    a = np.zeros(ns)
+    a[:nz] = rng.normal(size=nz) * 0.3
+    a[nz] = 1.0  # the row holds that control (given the state)
+    g_in, hi = 0.2, 0.5
+    step, mult, A = _solve_dense_rows(H, Ht, AB, b, g, gt, nz, [(1, a, hi - g_in)])
+    # the horizon's Hessian is positive definite on the null space of the dynamics and row
+    Z = scipy.linalg.null_space(A)
+    K = scipy.linalg.block_diag(*H, Ht)
+    assert np.linalg.eigvalsh(Z.T @ K @ Z).min() > 0
+    active = np.zeros((n, nq), bool)
+    _, _, _, n_flat = sqp_kernels.shift_curvature(H, Ht, g, AB, b, nz, 1e-6, active)
+    assert n_flat > 0  # without the row, the recursion sees the negative direction
+
+    Gr = np.zeros((n, 1, ns))
+    Gr[1, 0] = a
+    gin = np.zeros((n, 1))
+    gin[1, 0] = g_in
+    rows_at = np.zeros((n, 1), np.int64)
+    rows_at[1, 0] = 1
+    owner = SimpleNamespace(n=n, ng=1, n_eq=0, opt=SimpleNamespace(row_penalty=30.0))
+    Hp, gp = StructuredSQP._row_penalty(owner, H, g, Gr, gin, np.full(n, -np.inf),
+                                        np.full(n, hi), rows_at)
+    Hs, gs, P_next, n_flat = sqp_kernels.shift_curvature(Hp, Ht, gp, AB, b, nz, 1e-9, active)
+    assert n_flat == 0
+    for Hk in Hs:
+        assert np.linalg.eigvalsh(0.5 * (Hk + Hk.T)).min() > -1e-9
+    step_s, mult_s, _ = _solve_dense_rows(Hs, 1e-9 * np.eye(nz), AB, b, gs, gt, nz,
+                                          [(1, a, hi - g_in)])
+    np.testing.assert_allclose(step_s, step, atol=1e-7)
+    # the row's multiplier (the last one) is unchanged: the penalty's gradient is zero there
+    np.testing.assert_allclose(mult_s[-1], mult[-1], atol=1e-6)

@@ -121,6 +121,15 @@ class SQPOptions:
     #: a control held at a bound (``riccati``) that the QP moves by more than this solves
     #: the QP again with it free (0: never)
     release_tol: float = 1e-3
+    #: where the curvature shift meets a flat or negative direction (``riccati``), the
+    #: inequality rows active at the iterate (multiplier beyond ``active_lam``) get the term
+    #: ``row_penalty / |a|^2 (a ds - c)^2`` (``a ds = c`` the row at its bound) and the shift
+    #: is made again: the term vanishes on the rows' active set, so that the QP's step and
+    #: multipliers are unchanged while the rows stay active, and the recursion sees the
+    #: directions those rows hold (one day of the table's corrected money-only run, 500 g/m2:
+    #: 97 steps handed to IPOPT instead of 167, as with 30; 100: 113; 0 turns it off;
+    #: docs/control.md, item 3 of the fast path)
+    row_penalty: float = 10.0
 
 
 class StructuredSQP:
@@ -417,7 +426,7 @@ class StructuredSQP:
                 status = "Invalid_Number_Detected"
                 break
             tq = time.perf_counter()
-            step = self._qp_step(w, ev, lbx, ubx, lbg, ubg, lam_x)
+            step = self._qp_step(w, ev, lbx, ubx, lbg, ubg, lam_x, lam_g)
             t_qp += time.perf_counter() - tq
             if step is None:
                 status = "Search_Direction_Failed"
@@ -525,19 +534,26 @@ class StructuredSQP:
     def _solve_qp(self, w: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
                   ubg: np.ndarray, Hr: np.ndarray, gr: np.ndarray, Gr: np.ndarray,
                   g_in: np.ndarray, AB: np.ndarray, b: np.ndarray, Ht: np.ndarray,
-                  g_t: np.ndarray, active: np.ndarray | None) -> tuple[Any, ...] | None:
+                  g_t: np.ndarray, active: np.ndarray | None,
+                  rows_at: np.ndarray | None = None) -> tuple[Any, ...] | None:
         """Steps 2-3 of the module docstring on the condensed stage terms: the convexified QP
-        (``active``: the free controls held at a bound, for ``riccati``) solved by HPIPM.
-        Returns its step, row and bound multipliers, the curvature shift (or None) and
-        HPIPM's iterations; None when HPIPM fails."""
+        (``active``: the free controls held at a bound, for ``riccati``; ``rows_at``: the
+        inequality rows active at the iterate, (n, n_in), +1 at the upper bound, -1 at the
+        lower, 0 inactive) solved by HPIPM. Returns its step, row and bound multipliers, the
+        curvature shift (or None) and HPIPM's iterations; None when HPIPM fails."""
         n, nz, ng, n_eq = self.n, self.nz, self.ng, self.n_eq
         shift = None
         mode = self.opt.convexify
         if mode == "riccati" and active is not None:
-            Hr, gr, shift = kernels.shift_curvature(
-                np.ascontiguousarray(Hr), np.ascontiguousarray(Ht), np.ascontiguousarray(gr),
-                np.ascontiguousarray(AB), np.ascontiguousarray(b), nz, self.opt.min_eig,
-                active)
+            c = np.ascontiguousarray
+            Hr, gr, Ht, AB, b = c(Hr), c(gr), c(Ht), c(AB), c(b)
+            Hs, gs, shift, n_flat = kernels.shift_curvature(Hr, Ht, gr, AB, b, nz,
+                                                            self.opt.min_eig, active)
+            if n_flat and rows_at is not None and rows_at.any() and self.opt.row_penalty > 0:
+                Hp, gp = self._row_penalty(Hr, gr, Gr, g_in, lbg, ubg, rows_at)
+                Hs, gs, shift, _ = kernels.shift_curvature(Hp, Ht, gp, AB, b, nz,
+                                                           self.opt.min_eig, active)
+            Hr, gr = Hs, gs
             Ht = self.opt.min_eig * np.eye(nz)  # the terminal curvature is shifted into N-1
         else:
             Hr = _convexify(Hr, self.opt.min_eig, mode)
@@ -571,8 +587,28 @@ class StructuredSQP:
             return None
         return ds, lam_a.copy(), lam_xq.copy(), shift, int(st.get("iter_count", 0))
 
+    def _row_penalty(self, Hr: np.ndarray, gr: np.ndarray, Gr: np.ndarray, g_in: np.ndarray,
+                     lbg: np.ndarray, ubg: np.ndarray, rows_at: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """The stage blocks and gradients with ``rho_j (a_j ds - c_j)^2 / 2`` added for every
+        active row ``j`` (``a_j`` its row of ``Gr``, ``c_j`` its bound less its value,
+        ``rho_j = row_penalty / |a_j|^2``): zero, with a zero gradient, wherever the row is
+        at its bound (:attr:`SQPOptions.row_penalty`)."""
+        n, n_eq = self.n, self.n_eq
+        lo = lbg.reshape(n, self.ng)[:, n_eq:]
+        hi = ubg.reshape(n, self.ng)[:, n_eq:]
+        with np.errstate(invalid="ignore"):
+            target = np.where(rows_at > 0, hi - g_in, np.where(rows_at < 0, lo - g_in, 0.0))
+        norm2 = np.einsum("kjs,kjs->kj", Gr, Gr)
+        rho = np.where((rows_at != 0) & (norm2 > 0.0),
+                       self.opt.row_penalty / np.where(norm2 > 0.0, norm2, 1.0), 0.0)
+        Hp = Hr + np.einsum("kj,kjs,kjt->kst", rho, Gr, Gr)
+        gp = gr - np.einsum("kj,kjs,kj->ks", rho, Gr, target)
+        return np.ascontiguousarray(Hp), np.ascontiguousarray(gp)
+
     def _qp_step(self, w: np.ndarray, ev: dict[str, Any], lbx: np.ndarray, ubx: np.ndarray,
                  lbg: np.ndarray, ubg: np.ndarray, lam_x: np.ndarray,
+                 lam_g: np.ndarray | None = None,
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int] | None:
         n, nz, ns, ny, ng, n_eq = self.n, self.nz, self.ns, self.ny, self.ng, self.n_eq
         J, gv, H = ev["jac"], ev["g"].reshape(n, ng), ev["hess"]  # H: symmetric blocks
@@ -600,8 +636,16 @@ class StructuredSQP:
             wq, lo_q, hi_q, lq = w[qi], lbx[qi], ubx[qi], lam_x[qi]
             tol, tol_lam = self.opt.active_tol, self.opt.active_lam
             active = ((wq - lo_q <= tol) & (lq < -tol_lam)) | ((hi_q - wq <= tol) & (lq > tol_lam))
+        rows_at = None
+        if active is not None and lam_g is not None and self.n_in:
+            # inequality rows held at a bound by their multiplier (the soft limits' rows)
+            lg = lam_g.reshape(n, ng)[:, n_eq:]
+            tol_lam = self.opt.active_lam
+            up = (lg > tol_lam) & np.isfinite(ubg.reshape(n, ng)[:, n_eq:])
+            dn = (lg < -tol_lam) & np.isfinite(lbg.reshape(n, ng)[:, n_eq:])
+            rows_at = up.astype(np.int64) - dn.astype(np.int64)
         qp_args = (w, lbx, ubx, lbg, ubg, Hr, gr, Gr, g_in, AB, b, Ht, g_t)
-        sol = self._solve_qp(*qp_args, active)
+        sol = self._solve_qp(*qp_args, active, rows_at)
         if sol is None:
             return None
         if active is not None and self.opt.release_tol > 0:
@@ -612,7 +656,7 @@ class StructuredSQP:
             released = active & (np.abs(dq) > self.opt.release_tol)
             if released.any():
                 n_first = sol[4]
-                again = self._solve_qp(*qp_args, active & ~released)
+                again = self._solve_qp(*qp_args, active & ~released, rows_at)
                 if again is not None:
                     sol = again[:4] + (again[4] + n_first,)
         ds, lam_a, lam_xq, shift, n_qp_iter = sol

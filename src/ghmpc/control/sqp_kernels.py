@@ -152,7 +152,7 @@ def eliminated_multipliers(inv: np.ndarray, diag: np.ndarray, force: np.ndarray,
 @njit(cache=True)
 def shift_curvature(Hr: np.ndarray, Ht: np.ndarray, gr: np.ndarray, AB: np.ndarray,
                     b: np.ndarray, nz: int, min_eig: float, active: np.ndarray,
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """A convex QP with the same solution wherever the horizon's reduced Hessian is positive
     definite (the convexification of Verschueren, Zanon, Quirynen & Diehl 2017, SIAM J. Optim.
     27(4)).
@@ -169,8 +169,10 @@ def shift_curvature(Hr: np.ndarray, Ht: np.ndarray, gr: np.ndarray, AB: np.ndarr
     multiplier, are left out of the recursion with only their own curvature: that does not
     change the step while they stay there.
 
-    Returns the new stage blocks (n, ns, ns), the stage gradients and ``P_{k+1}`` per stage
-    (the QP's dynamics multipliers are those of the unshifted QP minus ``P_{k+1} dz_{k+1}``).
+    Returns the new stage blocks (n, ns, ns), the stage gradients, ``P_{k+1}`` per stage
+    (the QP's dynamics multipliers are those of the unshifted QP minus ``P_{k+1} dz_{k+1}``)
+    and the number of eigen-directions that were raised to ``min_eig`` (0: the QP is the
+    Newton QP).
     """
     n, ns = Hr.shape[0], Hr.shape[1]
     nq = ns - nz
@@ -179,6 +181,7 @@ def shift_curvature(Hr: np.ndarray, Ht: np.ndarray, gr: np.ndarray, AB: np.ndarr
     P_next = np.empty((n, nz, nz))
     P = np.ascontiguousarray(Ht).copy()
     idx = np.empty(nq, np.int64)
+    n_flat = 0
     for k in range(n - 1, -1, -1):
         F = np.ascontiguousarray(AB[k])
         PF = P @ F
@@ -214,6 +217,7 @@ def shift_curvature(Hr: np.ndarray, Ht: np.ndarray, gr: np.ndarray, AB: np.ndarr
                     Ws[a] = W[a] / lam[a]
                     lam_c[a] = lam[a]
                 else:  # flat or negative: curvature min_eig, decoupled from the state
+                    n_flat += 1
                     W[a] = 0.0
                     Ws[a] = 0.0
                     lam_c[a] = min_eig
@@ -232,7 +236,7 @@ def shift_curvature(Hr: np.ndarray, Ht: np.ndarray, gr: np.ndarray, AB: np.ndarr
         out[k, :nz, nz:] = S.T
         out[k, nz:, :nz] = S
         out[k, nz:, nz:] = R
-    return out, gr, P_next
+    return out, gr, P_next, n_flat
 
 
 @njit(cache=True)
