@@ -189,31 +189,11 @@ def _random_ocp(rng, n, nz, nq, negative=False):
 
 
 def _solve_dense(H, Ht, AB, b, g, gt, nz):
-    """The equality-constrained OCP (dz_0 = 0) as one dense KKT system: its step."""
-    n, ns = H.shape[0], H.shape[1]
-    nv = n * ns + nz
-    K = np.zeros((nv, nv))
-    f = np.zeros(nv)
-    for k in range(n):
-        K[k * ns:(k + 1) * ns, k * ns:(k + 1) * ns] = H[k]
-        f[k * ns:(k + 1) * ns] = g[k]
-    K[n * ns:, n * ns:] = Ht
-    f[n * ns:] = gt
-    rows = []
-    rhs = []
-    for k in range(n):
-        r = np.zeros((nz, nv))
-        r[:, k * ns:(k + 1) * ns] = AB[k]
-        r[:, (k + 1) * ns:(k + 1) * ns + nz] -= np.eye(nz)
-        rows.append(r)
-        rhs.append(-b[k])
-    e0 = np.zeros((nz, nv))
-    e0[:, :nz] = np.eye(nz)
-    A = np.vstack([e0, *rows])
-    c = np.concatenate([np.zeros(nz), *rhs])
-    kkt = np.block([[K, A.T], [A, np.zeros((A.shape[0], A.shape[0]))]])
-    sol = np.linalg.solve(kkt, np.concatenate([-f, c]))
-    return sol[:nv], sol[nv + nz:].reshape(n, nz)  # the step and the dynamics multipliers
+    """The equality-constrained OCP (dz_0 = 0) as one dense KKT system: its step and the
+    dynamics multipliers."""
+    n = H.shape[0]
+    step, mult, _ = _solve_dense_rows(H, Ht, AB, b, g, gt, nz, [])
+    return step, mult[nz: nz + n * nz].reshape(n, nz)
 
 
 def test_curvature_shift_keeps_the_newton_step_and_makes_every_block_convex():
