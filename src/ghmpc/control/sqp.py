@@ -602,8 +602,9 @@ class StructuredSQP:
         norm2 = np.einsum("kjs,kjs->kj", Gr, Gr)
         rho = np.where((rows_at != 0) & (norm2 > 0.0),
                        self.opt.row_penalty / np.where(norm2 > 0.0, norm2, 1.0), 0.0)
-        Hp = Hr + np.einsum("kj,kjs,kjt->kst", rho, Gr, Gr)
-        gp = gr - np.einsum("kj,kjs,kj->ks", rho, Gr, target)
+        GrT = Gr.transpose(0, 2, 1)  # (n, ns, n_in)
+        Hp = Hr + np.matmul(GrT * rho[:, None, :], Gr)
+        gp = gr - np.matmul(GrT, (rho * target)[:, :, None])[:, :, 0]
         return np.ascontiguousarray(Hp), np.ascontiguousarray(gp)
 
     def _qp_step(self, w: np.ndarray, ev: dict[str, Any], lbx: np.ndarray, ubx: np.ndarray,
