@@ -19,7 +19,12 @@ Jacobian, cost gradient, Hessian of the stage's Lagrangian) and then, stage by s
    ``dz_{k+1} = A_k dz_k + B_k dq_k + b_k`` (Leineweber et al. 2003 eliminate the
    collocation variables the same way);
 2. projects the Lagrangian Hessian onto ``(z_k, q_k)`` (``T^T H T`` with ``T = [I; M]``) and
-   clips the eigenvalues of that reduced block to be positive definite;
+   makes the QP convex without changing it where the horizon's reduced Hessian is positive
+   definite: curvature shifted between stages by a backward Riccati recursion, only the free
+   controls' flat or negative directions changed (Verschueren et al. 2017; ``convexify``), and
+   where there are such directions, the inequality rows active at the iterate first given an
+   augmented-Lagrangian term that vanishes on their active set (Bertsekas 1982;
+   ``row_penalty``), so that the recursion sees what those rows hold;
 3. solves the QP in the optimal-control form of HPIPM (Frison & Diehl 2020) through CasADi's
    ``hpipm`` conic interface, whose Riccati recursion costs O(N);
 4. expands the step and recovers the multipliers of the eliminated rows from the QP's
@@ -33,6 +38,11 @@ stationarity residual of the *NLP* are below the tolerance (``Solve_Succeeded``)
 
 References: G. Frison, M. Diehl (2020), HPIPM: a high-performance quadratic programming
 framework for model predictive control, IFAC-PapersOnLine 53(2), 6563-6569.
+R. Verschueren, M. Zanon, R. Quirynen, M. Diehl (2017), A sparsity preserving convexification
+procedure for indefinite quadratic programs arising in direct optimal control, SIAM J. Optim.
+27(4), 2085-2109.
+D.P. Bertsekas (1982), Constrained Optimization and Lagrange Multiplier Methods, Academic
+Press.
 D.B. Leineweber, I. Bauer, H.G. Bock, J.P. Schlöder (2003), An efficient multiple shooting
 based reduced SQP strategy for large-scale dynamic process optimization, Part I, Computers &
 Chemical Engineering 27(2), 157-166.
@@ -123,7 +133,7 @@ class SQPOptions:
     release_tol: float = 1e-3
     #: where the curvature shift meets a flat or negative direction (``riccati``), the
     #: inequality rows active at the iterate (multiplier beyond ``active_lam``) get the term
-    #: ``row_penalty / |a|^2 (a ds - c)^2`` (``a ds = c`` the row at its bound) and the shift
+    #: ``row_penalty / |a|^2 (a ds - c)^2 / 2`` (``a ds = c`` the row at its bound) and the shift
     #: is made again: the term vanishes on the rows' active set, so that the QP's step and
     #: multipliers are unchanged while the rows stay active, and the recursion sees the
     #: directions those rows hold (one day of the table's corrected money-only run, 500 g/m2:
