@@ -618,8 +618,7 @@ class StructuredSQP:
         return np.ascontiguousarray(Hp), np.ascontiguousarray(gp)
 
     def _qp_step(self, w: np.ndarray, ev: dict[str, Any], lbx: np.ndarray, ubx: np.ndarray,
-                 lbg: np.ndarray, ubg: np.ndarray, lam_x: np.ndarray,
-                 lam_g: np.ndarray | None = None,
+                 lbg: np.ndarray, ubg: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray,
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int] | None:
         n, nz, ns, ny, ng, n_eq = self.n, self.nz, self.ns, self.ny, self.ng, self.n_eq
         J, gv, H = ev["jac"], ev["g"].reshape(n, ng), ev["hess"]  # H: symmetric blocks
@@ -648,7 +647,7 @@ class StructuredSQP:
             tol, tol_lam = self.opt.active_tol, self.opt.active_lam
             active = ((wq - lo_q <= tol) & (lq < -tol_lam)) | ((hi_q - wq <= tol) & (lq > tol_lam))
         rows_at = None
-        if active is not None and lam_g is not None and self.n_in:
+        if active is not None and self.n_in:
             # inequality rows held at a bound by their multiplier (the soft limits' rows)
             lg = lam_g.reshape(n, ng)[:, n_eq:]
             tol_lam = self.opt.active_lam
