@@ -11,6 +11,9 @@ $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[data,app,sweep,env,dev]'
+	@# the AVX2 BLASFEO under HPIPM (docs/control.md, "BLASFEO"); without it the QPs run on
+	@# casadi's generic build, about half as fast, and the reports say so
+	-$(VENV)/bin/ghmpc setup
 	@rm -f $(VENV)/.installed-*
 	@touch $(STAMP)
 

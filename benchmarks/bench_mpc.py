@@ -8,7 +8,12 @@ average before and after, and a table of the targets against the configurations 
 the same run with their ratio to the IPOPT reference (``ref30``: IPOPT, collocation, the
 default settings) to benchmarks/results/mpc.json.
 
-Run: .venv/bin/python benchmarks/bench_mpc.py [--steps 240] [--configs fast30,ref30,fast60,ref60]
+``fast30_generic`` and ``fast60_generic`` are the fast path on casadi's own BLASFEO instead of
+the AVX2 build (``GHMPC_BLASFEO=generic``, in a child process): the A/B of docs/control.md,
+"BLASFEO".
+
+Run: .venv/bin/python benchmarks/bench_mpc.py [--steps 240]
+     [--configs fast30,ref30,fast60,ref60,fast30_generic]
 """
 
 from __future__ import annotations
@@ -17,12 +22,15 @@ import argparse
 import json
 import os
 import platform
+import subprocess
+import sys
 import time
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
+from ghmpc.control import blasfeo
 from ghmpc.control.base import Forecast
 from ghmpc.control.nempc import EconomicMPC, MPCSettings
 from ghmpc.model import GreenhouseModel
@@ -49,9 +57,22 @@ CONFIGS = {
     "fatrop30": dict(horizon=30, transcription="collocation", solver="fatrop"),
     "sqp30jit": dict(horizon=30, transcription="multiple_shooting", solver="hpipm", jit=True),
 }
+#: the fast path on casadi's own (generic) BLASFEO instead of the AVX2 build (docs/control.md,
+#: "BLASFEO"): run in a child process, since a process links one BLASFEO
+GENERIC = {"fast30_generic": "fast30", "fast60_generic": "fast60"}
+
+
+def bench_child(name: str, steps: int) -> dict[str, object]:
+    """``bench(GENERIC[name])`` in a child process with ``GHMPC_BLASFEO=generic``."""
+    env = {**os.environ, "GHMPC_BLASFEO": "generic"}
+    out = subprocess.run([sys.executable, __file__, "--one", GENERIC[name], "--steps",
+                          str(steps)], capture_output=True, text=True, env=env, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
+    if name in GENERIC:
+        return bench_child(name, steps)
     cfg = CONFIGS[name]
     model = GreenhouseModel()
     n_h = int(cfg["horizon"])  # type: ignore[arg-type]
@@ -92,6 +113,7 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
     return {
         "config": cfg,
         "derivatives": mpc.derivatives,
+        "blasfeo": blasfeo.status(),
         "load_average_1min_at_start": load_start,
         "load_average_1min_at_end": os.getloadavg()[0],
         "steps": steps,
@@ -182,8 +204,12 @@ def against_targets(runs: dict[str, dict]) -> dict[str, object]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=240)
-    ap.add_argument("--configs", default="fast30,ref30,fast60,ref60")
+    ap.add_argument("--configs", default="fast30,ref30,fast60,ref60,fast30_generic")
+    ap.add_argument("--one", help=argparse.SUPPRESS)  # one config, its JSON on stdout
     args = ap.parse_args()
+    if args.one:
+        print(json.dumps(bench(args.one, args.steps)))
+        return
     results = {}
     for name in args.configs.split(","):
         results[name] = bench(name.strip(), args.steps)

@@ -344,6 +344,33 @@ def league(
     typer.echo(f"report: {out / 'league.md'}")
 
 
+@app.command()
+def setup(
+    check: Annotated[bool, typer.Option("--check", help="only say what is there; fetch nothing")] = False,
+    force: Annotated[bool, typer.Option(help="fetch again even if the library is there")] = False,
+) -> None:
+    """Fetch the AVX2 build of BLASFEO that HPIPM's QPs run on (about twice as fast as the
+    casadi wheel's generic build; docs/control.md, "BLASFEO"). Needs the package registry
+    once (``make`` runs it); without it the fast path runs on casadi's build and says so."""
+    from ghmpc.control import blasfeo
+
+    ok, why = blasfeo.cpu_supported()
+    lib = blasfeo.fetched_library()
+    if check:
+        typer.echo(f"AVX2 BLASFEO: {lib if lib else 'not fetched'}; "
+                   f"processor: {'supported' if ok else why}")
+        raise typer.Exit(0 if (lib is not None or not ok) else 1)
+    if not ok:
+        typer.echo(f"not fetching the AVX2 BLASFEO: {why}; HPIPM runs on casadi's build")
+        return
+    try:
+        lib = blasfeo.fetch(force=force)
+    except blasfeo.FetchError as exc:
+        fail(GhmpcError(f"{exc}; HPIPM runs on casadi's generic BLASFEO until "
+                        "`ghmpc setup` succeeds"))
+    typer.echo(f"AVX2 BLASFEO: {lib}")
+
+
 class _StderrHandler(logging.StreamHandler[TextIO]):
     """Writes to whatever ``sys.stderr`` is at the time of the record (a handler bound to the
     stderr of its creation broke when the CLI was called in-process more than once)."""

@@ -260,6 +260,10 @@ def test_compiled_by_default_where_a_compiler_is_found(model, monkeypatch):
     assert mpc.derivatives.startswith("expanded SX") and "not compiled" in mpc.derivatives
     fast = EconomicMPC(model, MPCSettings(horizon=3, dt=DT))
     assert fast.derivatives.startswith("stage-wise SQP + HPIPM, interpreted")
+    # the report names the BLASFEO this process mapped under HPIPM
+    from ghmpc.control import blasfeo
+    assert fast.derivatives.endswith(f"; HPIPM's BLASFEO: {blasfeo.status()}")
+    assert blasfeo.status() != "not loaded"
     assert "not compiled" in fast.derivatives
     monkeypatch.setenv("GHMPC_JIT", "maybe")
     with pytest.raises(ParameterError, match="GHMPC_JIT"):

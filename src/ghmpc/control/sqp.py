@@ -58,6 +58,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ghmpc.control import blasfeo
 from ghmpc.control import sqp_kernels as kernels
 from ghmpc.control.nmpc.watch import max_violation
 
@@ -262,6 +263,7 @@ class StructuredSQP:
                       "res_b_max": self.opt.hpipm_tol, "res_d_max": self.opt.hpipm_tol,
                       "res_m_max": self.opt.hpipm_tol},
         }
+        blasfeo.activate()  # before the first HPIPM conic loads the plugin
         self.qp = ca.conic("ghmpc_qp", "hpipm", {"h": self._h_sp, "a": self._a_sp}, opts)
         self._qp = _Buffered(self.qp)
         # HPIPM again at its looser tolerances where the tight ones end at its step-length

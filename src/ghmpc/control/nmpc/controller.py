@@ -265,6 +265,10 @@ class EconomicMPC:
                                  "minutes; pass jit=True / --jit)"
                                  if st.transcription == "multiple_shooting" else
                                  " (not compiled: no C compiler found, or GHMPC_JIT=0)")
+        if st.solver == "hpipm":  # which BLASFEO the QPs run on (docs/control.md, "BLASFEO")
+            from ghmpc.control import blasfeo
+
+            self.derivatives += f"; HPIPM's BLASFEO: {blasfeo.status()}"
         # bounds
         lbw = np.full(lay.size, -np.inf)
         ubw = np.full(lay.size, np.inf)
