@@ -188,26 +188,35 @@ def test_sqp_repair_makes_a_nearly_feasible_plan_feasible(model, weather):
 
 
 def test_ipopt_solves_with_no_feasible_iterate_are_repaired(model, weather):
-    """The hand-over and IPOPT from the shifted guess both stall on nearly feasible iterates
-    only (as at a kink of the faithful model): their least violated iterate is repaired and
-    applied, with no cold retry and no shifted previous plan."""
+    """The warm hand-over stalls on nearly feasible iterates only (as at a kink of the
+    faithful model): its least violated iterate is repaired and applied, without IPOPT from
+    the shifted guess, a cold retry or the shifted previous plan."""
     from dataclasses import replace
 
     mpc, x0, fc = _converged_fast_path(model, weather)
     mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)  # the SQP hands the step over
-    watches = [mpc._watches[id(mpc._ipopt_solver(kind))] for kind in ("handover", "fallback")]
+    handover, fallback = mpc._ipopt_solver("handover"), mpc._ipopt_solver()
+    watches = [mpc._watches[id(s)] for s in (handover, fallback)]
     for w in watches:
         w.window, w.rel, w.tol = 0, np.inf, -1.0  # stalled at once, nothing counts as feasible
+    real, calls = mpc._solve, []
+
+    def record(args, solver=None):
+        calls.append(solver)
+        return real(args, solver)
+
+    mpc._solve = record  # type: ignore[method-assign]
     dec = mpc.decide(1, x0, fc(1))
+    assert calls[1:] == [handover]  # the SQP, then the warm hand-over only
     assert dec.status.startswith("Repaired (feasible iterate applied)"), dec.status
     assert "feasible iterate applied" in dec.status and "warm IPOPT" in dec.status
     assert not dec.converged and not dec.fallback
     assert mpc.stats["repaired"] == 1 and mpc.stats["suboptimal"] == 1
     assert mpc.stats.get("retries", 0) == 0
-    assert all(w.best is None and w.nearest is not None for w in watches)
+    assert watches[0].best is None and watches[0].nearest is not None
     assert dec.info["kkt_primal"] <= FEASIBLE_TOL
-    # the least violated iterate of the two solves, its controls held by the repair
-    chosen = min((w.nearest for w in watches), key=lambda n: n["violation"])
+    # the warm hand-over's least violated iterate, its controls held by the repair
+    chosen = watches[0].nearest
     lay = mpc._layout
     for k in range(lay.n):
         u = slice(lay.w(k).start, lay.w(k).start + 4)
@@ -240,6 +249,36 @@ def test_solvers_without_a_watch_apply_a_feasible_last_iterate_at_the_cap(model,
         out = sqp._attempt(args)
         assert out[4] is applied and out[3] is False
         assert out[1].endswith("(feasible iterate applied)") is applied
+
+
+def test_ipopt_from_the_shifted_guess_runs_when_the_warm_hand_over_leaves_nothing(model,
+                                                                                  weather):
+    """A warm hand-over that reaches its cap with no iterate to apply (none feasible, none
+    within ``HANDOVER_NEAR``) is followed by IPOPT from the shifted guess, which solves the
+    step."""
+    from dataclasses import replace
+
+    mpc, x0, fc = _converged_fast_path(model, weather)
+    mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)  # the SQP hands the step over
+    handover, fallback = mpc._ipopt_solver("handover"), mpc._ipopt_solver()
+    w = mpc._watches[id(handover)]
+    w.tol, w.near_tol = -1.0, -1.0  # no iterate of it counts as feasible or nearly so
+    real, calls = mpc._solve, []
+
+    def record(args, solver=None):
+        calls.append(solver)
+        sol, status, iters, ok = real(args, solver)
+        if solver is handover:  # as if it had reached its cap
+            return sol, "Maximum_Iterations_Exceeded", iters, False
+        return sol, status, iters, ok
+
+    mpc._solve = record  # type: ignore[method-assign]
+    dec = mpc.decide(1, x0, fc(1))
+    assert calls[1:] == [handover, fallback]
+    assert w.best is None and w.nearest is None
+    assert dec.converged and not dec.fallback
+    assert "warm IPOPT: Maximum_Iterations_Exceeded" in dec.status
+    assert mpc.stats.get("repaired", 0) == 0
 
 
 def test_a_solver_error_is_not_salvaged(model, weather):

@@ -487,9 +487,11 @@ class EconomicMPC:
         """IPOPT's solve of a step the structured SQP did not converge (instead of applying a
         capped or stalled iterate): where that iterate is nearly feasible, IPOPT warm-started
         from it and its multipliers (4-6 iterations where a start from the shifted guess took
-        10-25, over one day, measured with a probe); from the shifted guess otherwise, or when
-        the warm start fails. When neither converges, the best feasible iterate either passed
-        is applied, or else their least violated iterate, repaired (:meth:`_salvage`)."""
+        10-25, over one day, measured with a probe). Where that warm start stalls or reaches
+        its cap, its best feasible iterate is applied, or else its least violated one,
+        repaired (:meth:`_salvage`). IPOPT from the shifted guess solves the step otherwise
+        (the SQP's iterate far from feasible, a warm start that ended on a solver error or
+        left nothing to salvage), and when that fails too, the same salvage over both."""
         self.stats["ipopt_fallbacks"] = self.stats.get("ipopt_fallbacks", 0) + 1
         near = float(self.solver.stats().get("primal_residual", np.inf)) <= HANDOVER_NEAR
         iters, watches = 0, []
@@ -502,6 +504,14 @@ class EconomicMPC:
                 return sol, f"{how} (IPOPT after SQP: {status})", iters, ok, False
             watches.append(self._watches[id(handover)])
             status = f"{status}; warm IPOPT: {how}"
+            # stalled or at its cap near the SQP's iterate: its best feasible (or repaired)
+            # iterate is applied without IPOPT from the shifted guess, which converged in 5 of
+            # 89 such steps (3 faithful days at 500 g/m2, probe) at up to 80 iterations each,
+            # for totals 0.004 % apart (docs/control.md, "Stalled solves")
+            salvaged = self._salvage(watches, args)
+            if salvaged is not None:
+                sol, how = salvaged[0], f"{salvaged[1]}{APPLIED}"
+                return sol, f"{how} (IPOPT after SQP: {status})", iters, False, True
         fallback = self._ipopt_solver()
         sol, how, iters2, ok, _ = self._attempt(_primal(args), fallback, may_apply=False)
         iters += iters2
