@@ -154,9 +154,12 @@ def fetch(dest: Path | None = None, force: bool = False) -> Path:
         errors = []
         for d in targets:
             try:
-                return extract(wheels[0], d)
+                lib = extract(wheels[0], d)
             except OSError as exc:  # an unwritable environment: the next folder
                 errors.append(f"{d}: {exc}")
+                continue
+            _plugin_folder(lib)  # made now, not by the first runs (parallel workers)
+            return lib
         raise FetchError("no writable folder for the library: " + "; ".join(errors))
 
 
@@ -175,7 +178,9 @@ def _plugin_folder(lib: Path) -> Path:
     import casadi as ca
 
     plugin, hpipm = _plugin_files()
-    stamp = f"{ca.CasadiMeta.version()}-{plugin.stat().st_size}-{hpipm.stat().st_size}"
+    st_p, st_h = plugin.stat(), hpipm.stat()
+    stamp = (f"{ca.CasadiMeta.version()}-{st_p.st_size}-{st_h.st_size}-"
+             f"{(st_p.st_mtime_ns ^ st_h.st_mtime_ns) % 10**8}")
     folder = lib.parent / f"casadi-{stamp}"
     if (folder / NEEDED_NAME).is_file() and (folder / plugin.name).is_file() \
             and (folder / hpipm.name).is_file():
