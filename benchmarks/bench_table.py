@@ -53,7 +53,10 @@ def summarise(folder: Path) -> dict[str, object]:
     runs: dict[str, object] = {}
     for kpis_file in sorted(folder.glob("*/*/kpis.json")):
         k = json.loads(kpis_file.read_text())
-        row: dict[str, object] = {"wall_min": float(k["meta"]["wall_s"]) / 60.0}
+        row: dict[str, object] = {"wall_min": float(k["meta"]["wall_s"]) / 60.0,
+                                  # what a speed change did to the results
+                                  "total_eur": k.get("eur", {}).get("total"),
+                                  "net_eur": k.get("net")}
         solver = k.get("solver")
         if solver and solver.get("solve_time_median_s") is not None:
             counts = solver["status_counts"]

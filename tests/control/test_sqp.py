@@ -369,9 +369,8 @@ def test_soft_limit_slacks_are_the_sqps_elastic_controls(setting):
 
 
 def test_the_warm_hand_over_has_its_own_iteration_cap(setting, monkeypatch):
-    """The warm-started IPOPT stops at HANDOVER_MAX_ITER (here 1); its feasible iterate is
-    applied, counted apart from the converged steps, and IPOPT from the shifted guess (with
-    the settings' cap) is not run."""
+    """The warm-started IPOPT stops at HANDOVER_MAX_ITER (here 1), and IPOPT from the shifted
+    guess, with the settings' cap, then solves the step."""
     from dataclasses import replace
 
     from ghmpc.control.nmpc import solvers
@@ -386,10 +385,8 @@ def test_the_warm_hand_over_has_its_own_iteration_cap(setting, monkeypatch):
     warm = mpc._ipopt_handover.stats()
     assert warm["iter_count"] == 1 and warm["return_status"] == "Maximum_Iterations_Exceeded"
     assert "warm IPOPT: Maximum_Iterations_Exceeded" in dec.status
-    assert "(feasible iterate applied)" in dec.status, dec.status
-    assert mpc._ipopt is None  # IPOPT from the shifted guess was never needed
-    assert not dec.converged and not dec.fallback
-    assert mpc.stats["suboptimal"] == 1 and dec.info["kkt_primal"] <= 1e-6
+    assert 1 < mpc._ipopt.stats()["iter_count"] <= mpc.settings.max_iter
+    assert dec.converged and not dec.fallback
 
 
 def test_ipopt_instances_are_built_on_first_use_and_only_the_fallback_expanded(setting):
