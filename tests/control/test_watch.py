@@ -187,27 +187,43 @@ def test_sqp_repair_makes_a_nearly_feasible_plan_feasible(model, weather):
     assert mpc.solver.repair(x=wild, p=p, **args) is None
 
 
-def test_ipopt_solves_with_no_feasible_iterate_are_repaired(model, weather):
-    """The hand-over and IPOPT from the shifted guess both stall on nearly feasible iterates
-    only (as at a kink of the faithful model): their least violated iterate is repaired and
-    applied, with no cold retry and no shifted previous plan."""
+@pytest.mark.parametrize("salvage", ["any", "feasible"])
+def test_ipopt_solves_with_no_feasible_iterate_are_repaired(model, weather, monkeypatch,
+                                                            salvage):
+    """The warm hand-over stalls on nearly feasible iterates only (as at a kink of the
+    faithful model): its least violated iterate is repaired and applied (``SALVAGE_WARM =
+    "any"``), or, with ``"feasible"``, IPOPT from the shifted guess runs, stalls so too, and
+    the least violated iterate of the two is; no cold retry and no shifted previous plan."""
     from dataclasses import replace
 
+    from ghmpc.control.nmpc import controller
+
+    monkeypatch.setattr(controller, "SALVAGE_WARM", salvage)
     mpc, x0, fc = _converged_fast_path(model, weather)
     mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)  # the SQP hands the step over
-    watches = [mpc._watches[id(mpc._ipopt_solver(kind))] for kind in ("handover", "fallback")]
+    handover, fallback = mpc._ipopt_solver("handover"), mpc._ipopt_solver()
+    watches = [mpc._watches[id(s)] for s in (handover, fallback)]
     for w in watches:
         w.window, w.rel, w.tol = 0, np.inf, -1.0  # stalled at once, nothing counts as feasible
+    real, calls = mpc._solve, []
+
+    def record(args, solver=None):
+        calls.append(solver)
+        return real(args, solver)
+
+    mpc._solve = record  # type: ignore[method-assign]
     dec = mpc.decide(1, x0, fc(1))
     assert dec.status.startswith("Repaired (feasible iterate applied)"), dec.status
     assert "feasible iterate applied" in dec.status and "warm IPOPT" in dec.status
     assert not dec.converged and not dec.fallback
     assert mpc.stats["repaired"] == 1 and mpc.stats["suboptimal"] == 1
     assert mpc.stats.get("retries", 0) == 0
-    assert all(w.best is None and w.nearest is not None for w in watches)
+    ran = watches if salvage == "feasible" else watches[:1]
+    assert calls[1:] == ([handover, fallback] if salvage == "feasible" else [handover])
+    assert all(w.best is None and w.nearest is not None for w in ran)
     assert dec.info["kkt_primal"] <= FEASIBLE_TOL
-    # the least violated iterate of the two solves, its controls held by the repair
-    chosen = min((w.nearest for w in watches), key=lambda n: n["violation"])
+    # the least violated iterate of the solves that ran, its controls held by the repair
+    chosen = min((w.nearest for w in ran), key=lambda n: n["violation"])
     lay = mpc._layout
     for k in range(lay.n):
         u = slice(lay.w(k).start, lay.w(k).start + 4)
@@ -242,12 +258,12 @@ def test_solvers_without_a_watch_apply_a_feasible_last_iterate_at_the_cap(model,
         assert out[1].endswith("(feasible iterate applied)") is applied
 
 
-@pytest.mark.parametrize("salvage", [True, False])
+@pytest.mark.parametrize("salvage", ["any", "feasible", "off"])
 def test_a_warm_hand_over_that_stalls_on_a_feasible_iterate_applies_it(model, weather,
                                                                        monkeypatch, salvage):
     """The warm hand-over stopped by its watch with a feasible iterate among its last ones:
-    that iterate is applied and IPOPT from the shifted guess is not run (``SALVAGE_WARM``;
-    without it, IPOPT from the shifted guess follows, as before)."""
+    that iterate is applied and IPOPT from the shifted guess is not run (``SALVAGE_WARM``
+    ``"any"`` or ``"feasible"``; with ``"off"`` IPOPT from the shifted guess follows)."""
     from dataclasses import replace
 
     from ghmpc.control.nmpc import controller
@@ -267,7 +283,7 @@ def test_a_warm_hand_over_that_stalls_on_a_feasible_iterate_applies_it(model, we
     mpc._solve = record  # type: ignore[method-assign]
     dec = mpc.decide(1, x0, fc(1))
     assert "warm IPOPT: User_Requested_Stop" in dec.status, dec.status
-    if salvage:
+    if salvage != "off":
         assert calls[1:] == [handover]
         assert dec.status.startswith("Objective_Stalled (feasible iterate applied)")
         assert not dec.converged and not dec.fallback and mpc.stats["suboptimal"] == 1

@@ -62,9 +62,11 @@ _APPLY_AFTER = ("User_Requested_Stop", "Maximum_Iterations_Exceeded")
 #: Largest constraint violation of an SQP iterate that warm-starts the hand-over IPOPT, and of
 #: an iterate of the fast path's IPOPT solves that may be repaired when none was feasible
 HANDOVER_NEAR = 1e-3
-#: a warm hand-over that stalls or reaches its cap on a feasible iterate: that iterate is
-#: applied, without IPOPT from the shifted guess (:meth:`EconomicMPC._hand_over`)
-SALVAGE_WARM = True
+#: a warm hand-over that stalls or reaches its cap: ``"any"`` applies its best feasible
+#: iterate, or else its least violated one repaired; ``"feasible"`` only the former; both
+#: without IPOPT from the shifted guess, which ``"off"`` runs as well
+#: (:meth:`EconomicMPC._hand_over`)
+SALVAGE_WARM = "any"
 
 
 @dataclass
@@ -513,7 +515,8 @@ class EconomicMPC:
             # rarely converges there). Not a repaired one: with those too, the faithful 3-day
             # quality run's net moved from 0.22 % to 0.55 % off IPOPT's on one such step
             # (docs/control.md, "Stalled solves")
-            salvaged = self._salvage(watches, args, repair=False) if SALVAGE_WARM else None
+            salvaged = (self._salvage(watches, args, repair=SALVAGE_WARM == "any")
+                        if SALVAGE_WARM in ("any", "feasible") else None)
             if salvaged is not None:
                 sol, how = salvaged[0], f"{salvaged[1]}{APPLIED}"
                 return sol, f"{how} (IPOPT after SQP: {status})", iters, False, True
