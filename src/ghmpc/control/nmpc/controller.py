@@ -493,11 +493,11 @@ class EconomicMPC:
         capped or stalled iterate): where that iterate is nearly feasible, IPOPT warm-started
         from it and its multipliers (4-6 iterations where a start from the shifted guess took
         10-25, over one day, measured with a probe). Where that warm start stalls or reaches
-        its cap with a feasible iterate among its last ones, the best of them is applied.
-        IPOPT from the shifted guess solves the step otherwise (the SQP's iterate far from
-        feasible, a warm start that ended on a solver error or without a feasible iterate),
-        and when that fails too, the best feasible iterate either passed is applied, or else
-        their least violated one, repaired (:meth:`_salvage`)."""
+        its cap, its best feasible iterate is applied, or else its least violated one,
+        repaired (:meth:`_salvage`; :data:`SALVAGE_WARM`). IPOPT from the shifted guess
+        solves the step otherwise (the SQP's iterate far from feasible, a warm start that
+        ended on a solver error or left nothing to apply), and when that fails too, the same
+        salvage over both solves' iterates."""
         self.stats["ipopt_fallbacks"] = self.stats.get("ipopt_fallbacks", 0) + 1
         near = float(self.solver.stats().get("primal_residual", np.inf)) <= HANDOVER_NEAR
         iters, watches = 0, []
@@ -510,11 +510,11 @@ class EconomicMPC:
                 return sol, f"{how} (IPOPT after SQP: {status})", iters, ok, False
             watches.append(self._watches[id(handover)])
             status = f"{status}; warm IPOPT: {how}"
-            # stalled or at its cap on a feasible iterate near the SQP's: that iterate is
-            # applied without IPOPT from the shifted guess (at up to 80 iterations; it
-            # rarely converges there). Not a repaired one: with those too, the faithful 3-day
-            # quality run's net moved from 0.22 % to 0.55 % off IPOPT's on one such step
-            # (docs/control.md, "Stalled solves")
+            # stalled or at its cap near the SQP's iterate: its best feasible (or repaired)
+            # iterate is applied without IPOPT from the shifted guess, which converged in 5 of
+            # 89 such steps (3 faithful days at 500 g/m2) at up to 80 iterations; over the
+            # 15-day table no total moved by more than 0.2 % (docs/control.md, "Stalled
+            # solves")
             salvaged = (self._salvage(watches, args, repair=SALVAGE_WARM == "any")
                         if SALVAGE_WARM in ("any", "feasible") else None)
             if salvaged is not None:
