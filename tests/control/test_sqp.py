@@ -368,14 +368,18 @@ def test_soft_limit_slacks_are_the_sqps_elastic_controls(setting):
     assert cols.tolist() == [lay.nz + j for j in range(lay.slacks.start, lay.slacks.stop)]
 
 
-def test_the_warm_hand_over_has_its_own_iteration_cap(setting, monkeypatch):
-    """The warm-started IPOPT stops at HANDOVER_MAX_ITER (here 1), and IPOPT from the shifted
-    guess, with the settings' cap, then solves the step."""
+@pytest.mark.parametrize("salvage", ["any", "off"])
+def test_the_warm_hand_over_has_its_own_iteration_cap(setting, monkeypatch, salvage):
+    """The warm-started IPOPT stops at HANDOVER_MAX_ITER (here 1). Its nearly feasible
+    iterate is then applied, repaired, without IPOPT from the shifted guess (``SALVAGE_WARM
+    = "any"``); with ``"off"`` IPOPT from the shifted guess, with the settings' cap, solves
+    the step."""
     from dataclasses import replace
 
-    from ghmpc.control.nmpc import solvers
+    from ghmpc.control.nmpc import controller, solvers
 
     monkeypatch.setattr(solvers, "HANDOVER_MAX_ITER", 1)
+    monkeypatch.setattr(controller, "SALVAGE_WARM", salvage)
     model, D, x0 = setting
     mpc = _mpc(model, "hpipm")
     mpc.reset(x0, np.zeros(4))
@@ -385,8 +389,14 @@ def test_the_warm_hand_over_has_its_own_iteration_cap(setting, monkeypatch):
     warm = mpc._ipopt_handover.stats()
     assert warm["iter_count"] == 1 and warm["return_status"] == "Maximum_Iterations_Exceeded"
     assert "warm IPOPT: Maximum_Iterations_Exceeded" in dec.status
-    assert 1 < mpc._ipopt.stats()["iter_count"] <= mpc.settings.max_iter
-    assert dec.converged and not dec.fallback
+    assert not dec.fallback
+    if salvage == "any":
+        assert mpc._ipopt is None  # IPOPT from the shifted guess was never built
+        assert "(feasible iterate applied)" in dec.status and not dec.converged
+        assert dec.info["kkt_primal"] <= 1e-6
+    else:
+        assert 1 < mpc._ipopt.stats()["iter_count"] <= mpc.settings.max_iter
+        assert dec.converged
 
 
 def test_ipopt_instances_are_built_on_first_use_and_only_the_fallback_expanded(setting):
