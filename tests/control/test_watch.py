@@ -158,6 +158,28 @@ def _converged_fast_path(model, weather):
     return mpc, x0, fc
 
 
+def _handing_over(model, weather, rewrite=None):
+    """The converged fast path with its SQP capped at one iteration, so that its next step
+    goes to IPOPT; returns it, ``x0``, the forecasts, the hand-over and fallback IPOPT
+    instances and the list of solvers each solve of ``decide`` calls. ``rewrite(solver,
+    status, n_calls)`` may give a solve another status (then a failed one)."""
+    from dataclasses import replace
+
+    mpc, x0, fc = _converged_fast_path(model, weather)
+    mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)  # the SQP hands the step over
+    handover, fallback = mpc._ipopt_solver("handover"), mpc._ipopt_solver()
+    real, calls = mpc._solve, []
+
+    def record(args, solver=None):
+        calls.append(solver)
+        sol, status, iters, ok = real(args, solver)
+        new = rewrite(solver, status, len(calls)) if rewrite is not None else None
+        return (sol, new, iters, False) if new else (sol, status, iters, ok)
+
+    mpc._solve = record  # type: ignore[method-assign]
+    return mpc, x0, fc, handover, fallback, calls
+
+
 def test_sqp_repair_makes_a_nearly_feasible_plan_feasible(model, weather):
     """StructuredSQP.repair: the states and collocation points of a plan whose dynamics are
     violated by 1e-4 are moved by one Newton step until the violation is within the
@@ -194,24 +216,13 @@ def test_ipopt_solves_with_no_feasible_iterate_are_repaired(model, weather, monk
     faithful model): its least violated iterate is repaired and applied (``SALVAGE_WARM =
     "any"``), or, with ``"feasible"``, IPOPT from the shifted guess runs, stalls so too, and
     the least violated iterate of the two is; no cold retry and no shifted previous plan."""
-    from dataclasses import replace
-
     from ghmpc.control.nmpc import controller
 
     monkeypatch.setattr(controller, "SALVAGE_WARM", salvage)
-    mpc, x0, fc = _converged_fast_path(model, weather)
-    mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)  # the SQP hands the step over
-    handover, fallback = mpc._ipopt_solver("handover"), mpc._ipopt_solver()
+    mpc, x0, fc, handover, fallback, calls = _handing_over(model, weather)
     watches = [mpc._watches[id(s)] for s in (handover, fallback)]
     for w in watches:
         w.window, w.rel, w.tol = 0, np.inf, -1.0  # stalled at once, nothing counts as feasible
-    real, calls = mpc._solve, []
-
-    def record(args, solver=None):
-        calls.append(solver)
-        return real(args, solver)
-
-    mpc._solve = record  # type: ignore[method-assign]
     dec = mpc.decide(1, x0, fc(1))
     assert dec.status.startswith("Repaired (feasible iterate applied)"), dec.status
     assert "feasible iterate applied" in dec.status and "warm IPOPT" in dec.status
@@ -264,23 +275,12 @@ def test_a_warm_hand_over_that_stalls_on_a_feasible_iterate_applies_it(model, we
     """The warm hand-over stopped by its watch with a feasible iterate among its last ones:
     that iterate is applied and IPOPT from the shifted guess is not run (``SALVAGE_WARM``
     ``"any"`` or ``"feasible"``; with ``"off"`` IPOPT from the shifted guess follows)."""
-    from dataclasses import replace
-
     from ghmpc.control.nmpc import controller
 
     monkeypatch.setattr(controller, "SALVAGE_WARM", salvage)
-    mpc, x0, fc = _converged_fast_path(model, weather)
-    mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)  # the SQP hands the step over
-    handover, fallback = mpc._ipopt_solver("handover"), mpc._ipopt_solver()
+    mpc, x0, fc, handover, fallback, calls = _handing_over(model, weather)
     w = mpc._watches[id(handover)]
     w.window, w.rel, w.near_tol = 0, np.inf, None  # it stops at its first feasible iterate
-    real, calls = mpc._solve, []
-
-    def record(args, solver=None):
-        calls.append(solver)
-        return real(args, solver)
-
-    mpc._solve = record  # type: ignore[method-assign]
     dec = mpc.decide(1, x0, fc(1))
     assert "warm IPOPT: User_Requested_Stop" in dec.status, dec.status
     if salvage != "off":
@@ -298,23 +298,12 @@ def test_ipopt_from_the_shifted_guess_runs_when_the_warm_hand_over_leaves_nothin
     """A warm hand-over that reaches its cap with no iterate to apply (none feasible, none
     within ``HANDOVER_NEAR``) is followed by IPOPT from the shifted guess, which solves the
     step."""
-    from dataclasses import replace
+    def capped(solver, status, n_calls):  # the warm hand-over as if it had reached its cap
+        return "Maximum_Iterations_Exceeded" if solver is handover else None
 
-    mpc, x0, fc = _converged_fast_path(model, weather)
-    mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)  # the SQP hands the step over
-    handover, fallback = mpc._ipopt_solver("handover"), mpc._ipopt_solver()
+    mpc, x0, fc, handover, fallback, calls = _handing_over(model, weather, capped)
     w = mpc._watches[id(handover)]
     w.tol, w.near_tol = -1.0, -1.0  # no iterate of it counts as feasible or nearly so
-    real, calls = mpc._solve, []
-
-    def record(args, solver=None):
-        calls.append(solver)
-        sol, status, iters, ok = real(args, solver)
-        if solver is handover:  # as if it had reached its cap
-            return sol, "Maximum_Iterations_Exceeded", iters, False
-        return sol, status, iters, ok
-
-    mpc._solve = record  # type: ignore[method-assign]
     dec = mpc.decide(1, x0, fc(1))
     assert calls[1:] == [handover, fallback]
     assert w.best is None and w.nearest is None
@@ -327,21 +316,10 @@ def test_a_solver_error_is_not_salvaged(model, weather):
     """Only a stall or the iteration cap lets a failed solve's iterates be applied: after a
     solver error (here reported by both IPOPT solves of the hand-over) the step goes on to
     the cold retry."""
-    from dataclasses import replace
+    def broken(solver, status, n_calls):  # both IPOPT solves of the hand-over
+        return "Restoration_Failed" if solver in (handover, fallback) and n_calls <= 3 else None
 
-    mpc, x0, fc = _converged_fast_path(model, weather)
-    mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)  # the SQP hands the step over
-    handover, fallback = mpc._ipopt_solver("handover"), mpc._ipopt_solver()
-    real, calls = mpc._solve, []
-
-    def broken(args, solver=None):
-        sol, status, iters, ok = real(args, solver)
-        calls.append(solver)
-        if solver in (handover, fallback) and len(calls) <= 3:
-            return sol, "Restoration_Failed", iters, False
-        return sol, status, iters, ok
-
-    mpc._solve = broken  # type: ignore[method-assign]
+    mpc, x0, fc, handover, fallback, calls = _handing_over(model, weather, broken)
     dec = mpc.decide(1, x0, fc(1))
     assert calls[1:] == [handover, fallback, fallback]  # the last: the cold retry
     assert mpc.stats["retries"] == 1 and mpc.stats.get("repaired", 0) == 0
