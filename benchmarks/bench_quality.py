@@ -1,15 +1,28 @@
-"""Quality of the fast path against the IPOPT reference (docs/control.md, "Speed"): the same
+"""Quality of the fast path against the IPOPT reference (docs/control.md, "Quality"): the same
 3-day closed loop (offline default, N = 30, Ts = 120 s) with ``--solver hpipm`` (the default)
 and ``--solver ipopt``, for the corrected and the faithful variant. Target: the money total
 and the net (money plus the limit cost) within 0.5 % of IPOPT's, and >= 99.5 % of the steps
 converged to the stated tolerance.
 
+A closed loop that crosses the faithful model's regime switches (jumps in the Nusselt and
+VPD laws) can part into different outcomes after a change no larger than rounding, for IPOPT
+against itself as much as for the fast path against IPOPT. So each variant is run on an
+ensemble of such changes: the seedling weight scaled by ``1 + eps`` for each ``eps`` of
+``--perturbations`` (1e-10 of 50 g/m2: nothing a grower could measure), each eps by both
+solvers. Recorded per variant: every matched pair (fast and IPOPT on the same eps) and its
+relative differences; their median (the figure the target is judged on) and maximum; and
+IPOPT's own spread, each IPOPT run against IPOPT's unperturbed run, which is how well the
+reference itself defines the totals.
+
 Both runs price the solver's own electricity (``eur.energy_solver``), which the faster path
 uses less of; the comparison is also given without it, so that the plans themselves are
-compared.
+compared. With ``--workers 2`` two runs share the machine, so the solve times recorded here
+are not the speed figures (those are in mpc.json).
 
 Run: .venv/bin/python benchmarks/bench_quality.py [--days 3] [--variants corrected,faithful]
-Writes benchmarks/results/quality.json.
+     [--perturbations 0,1e-10,-1e-10,1e-9,-1e-9] [--workers 2] [--keep DIR]
+Writes benchmarks/results/quality.json as the runs finish (``"complete": false`` until the
+last one).
 """
 
 from __future__ import annotations
@@ -18,17 +31,21 @@ import argparse
 import json
 import os
 import platform
+import statistics
+import subprocess
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
-
-from ghmpc.scenario import Scenario, run_scenario
+from typing import Any
 
 OUT = Path(__file__).parent / "results" / "quality.json"
 TARGET_REL = 0.005
 TARGET_CONVERGED = 0.995
+COMPARED = ("money_total_eur", "net_eur", "money_without_solver_energy_eur",
+            "lettuce_revenue_eur", "energy_actuators_kwh")
 
 
-def _row(kpis: dict, wall: float) -> dict[str, object]:
+def _row(kpis: dict[str, Any], wall: float) -> dict[str, Any]:
     eur, solver = kpis["eur"], kpis["solver"]
     return {
         "money_total_eur": eur["total"],
@@ -49,45 +66,120 @@ def _row(kpis: dict, wall: float) -> dict[str, object]:
     }
 
 
+def run_one(variant: str, solver: str, eps: float, days: float,
+            keep: Path | None = None) -> dict[str, Any]:
+    """One 3-day closed loop; the seedling weight scaled by ``1 + eps``; with ``keep`` its
+    files (no plot) in ``keep/<variant>_<solver>_<eps>``."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from ghmpc.scenario import Scenario, run_scenario
+
+    base = Scenario()
+    s = base.replace(controller="nempc", days=days, dt=120.0, horizon=30, variant=variant,
+                     solver=solver, seed_weight=base.plant.seed_weight * (1.0 + eps))
+    t0 = time.perf_counter()
+    out = None if keep is None else keep / f"{variant}_{solver}_{eps:g}"
+    run = run_scenario(s, out, plot=False)
+    return _row(run.kpis, time.perf_counter() - t0)
+
+
 def _rel(a: float, b: float) -> float:
     return abs(a - b) / max(abs(b), 1e-9)
+
+
+def _compare(fast: dict[str, Any], ref: dict[str, Any]) -> dict[str, float]:
+    return {key: _rel(float(fast[key]), float(ref[key])) for key in COMPARED}
+
+
+def summarise(runs: dict[float, dict[str, dict[str, Any]]]) -> dict[str, Any]:
+    """The matched pairs of one variant (``runs[eps][solver]``), their median and maximum
+    relative differences, and IPOPT's spread around its unperturbed run."""
+    pairs: list[dict[str, Any]] = [{"eps": eps, "relative_difference": _compare(r["hpipm"], r["ipopt"]),
+              "fast": r["hpipm"], "ipopt": r["ipopt"]}
+             for eps, r in sorted(runs.items()) if "hpipm" in r and "ipopt" in r]
+    out: dict[str, Any] = {"pairs": pairs}
+    if not pairs:
+        return out
+    med = {k: statistics.median(p["relative_difference"][k] for p in pairs) for k in COMPARED}
+    worst = {k: max(p["relative_difference"][k] for p in pairs) for k in COMPARED}
+    out.update(median_relative_difference=med, max_relative_difference=worst)
+    ref0 = runs.get(0.0, {}).get("ipopt")
+    if ref0 is not None:
+        others = [r["ipopt"] for eps, r in runs.items() if eps != 0.0 and "ipopt" in r]
+        out["ipopt_spread"] = {k: max((_rel(float(o[k]), float(ref0[k])) for o in others),
+                                      default=None) for k in ("money_total_eur", "net_eur")}
+        out["ipopt_range"] = {k: [min(float(r["ipopt"][k]) for r in runs.values() if "ipopt" in r),
+                                  max(float(r["ipopt"][k]) for r in runs.values() if "ipopt" in r)]
+                              for k in ("money_total_eur", "net_eur")}
+    fast_conv = min(float(p["fast"]["converged_share"]) for p in pairs)
+    cpu_fast = sum(float(p["fast"]["solver_cpu_s"]) for p in pairs)
+    cpu_ref = sum(float(p["ipopt"]["solver_cpu_s"]) for p in pairs)
+    out.update(
+        money_met=med["money_total_eur"] <= TARGET_REL,
+        net_met=med["net_eur"] <= TARGET_REL,
+        fast_converged_min=fast_conv,
+        converged_met=fast_conv >= TARGET_CONVERGED,
+        solver_cpu_ratio_ipopt_over_fast=cpu_ref / max(cpu_fast, 1e-9),
+    )
+    if 0.0 in runs and "hpipm" in runs[0.0] and "ipopt" in runs[0.0]:  # as the rounds before
+        out["unperturbed"] = {"relative_difference": _compare(runs[0.0]["hpipm"],
+                                                              runs[0.0]["ipopt"])}
+    return out
+
+
+def _git_commit() -> str | None:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, cwd=Path(__file__).parent, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--days", type=float, default=3.0)
     ap.add_argument("--variants", default="corrected,faithful")
+    ap.add_argument("--perturbations", default="0,1e-10,-1e-10,1e-9,-1e-9",
+                    help="relative changes of the seedling weight, one matched pair each")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--keep", type=Path, default=None,
+                    help="folder for each run's files (trajectory.parquet, kpis.json, ...)")
     args = ap.parse_args()
-    out: dict[str, object] = {"days": args.days, "target_rel": TARGET_REL,
-                              "target_converged": TARGET_CONVERGED,
-                              "machine": {"python": platform.python_version(),
-                                          "cores": os.cpu_count()},
-                              "load_average_1min_at_start": os.getloadavg()[0]}
-    for variant in args.variants.split(","):
-        rows = {}
-        for solver in ("hpipm", "ipopt"):
-            s = Scenario().replace(controller="nempc", days=args.days, dt=120.0, horizon=30,
-                                   variant=variant, solver=solver)
-            t0 = time.perf_counter()
-            run = run_scenario(s)
-            rows[solver] = _row(run.kpis, time.perf_counter() - t0)
-            print(variant, solver, json.dumps(rows[solver]), flush=True)
-        fast, ref = rows["hpipm"], rows["ipopt"]
-        cmp = {key: _rel(float(fast[key]), float(ref[key]))  # type: ignore[arg-type]
-               for key in ("money_total_eur", "net_eur", "money_without_solver_energy_eur",
-                           "lettuce_revenue_eur", "energy_actuators_kwh")}
-        out[variant] = {
-            "fast": fast, "ipopt": ref, "relative_difference": cmp,
-            "money_met": cmp["money_total_eur"] <= TARGET_REL,
-            "net_met": cmp["net_eur"] <= TARGET_REL,
-            "converged_met": float(fast["converged_share"]) >= TARGET_CONVERGED,  # type: ignore[arg-type]
-            "solver_cpu_ratio_ipopt_over_fast":
-                float(ref["solver_cpu_s"]) / max(float(fast["solver_cpu_s"]), 1e-9),  # type: ignore[arg-type]
-        }
-    out["load_average_1min_at_end"] = os.getloadavg()[0]
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps(out, indent=2))
-    print(json.dumps({v: out[v] for v in args.variants.split(",")}, indent=1)[:3000])
+    variants = args.variants.split(",")
+    eps_list = [float(e) for e in args.perturbations.split(",")]
+    out: dict[str, Any] = {"days": args.days, "target_rel": TARGET_REL,
+                           "target_converged": TARGET_CONVERGED, "perturbations": eps_list,
+                           "perturbed": "seedling weight x (1 + eps)", "workers": args.workers,
+                           "git_commit": _git_commit(), "complete": False,
+                           "machine": {"python": platform.python_version(),
+                                       "cores": os.cpu_count()},
+                           "load_average_1min_at_start": os.getloadavg()[0]}
+    runs: dict[str, dict[float, dict[str, dict[str, Any]]]] = {v: {} for v in variants}
+    jobs = [(v, solver, eps) for v in variants for eps in eps_list for solver in ("ipopt", "hpipm")]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        futures = {pool.submit(run_one, v, solver, eps, args.days, args.keep): (v, solver, eps)
+                   for v, solver, eps in jobs}
+        for fut in as_completed(futures):
+            v, solver, eps = futures[fut]
+            row = fut.result()
+            runs[v].setdefault(eps, {})[solver] = row
+            print(f"{v} {solver} eps={eps:g}: money {row['money_total_eur']:.3f} EUR, "
+                  f"net {row['net_eur']:.3f} EUR, converged {row['converged_share']:.4f}",
+                  flush=True)
+            for name in variants:
+                out[name] = summarise(runs[name])
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(json.dumps(out, indent=2))
+    out.update(complete=True, wall_s=time.perf_counter() - t0,
+               load_average_1min_at_end=os.getloadavg()[0])
+    args.out.write_text(json.dumps(out, indent=2))
+    for name in variants:
+        s = out[name]
+        print(name, json.dumps({k: s.get(k) for k in ("median_relative_difference",
+                                                      "max_relative_difference", "ipopt_spread",
+                                                      "money_met", "net_met", "converged_met")},
+                               indent=1))
 
 
 if __name__ == "__main__":
