@@ -21,7 +21,6 @@ import argparse
 import json
 import os
 import platform
-import subprocess
 import time
 from pathlib import Path
 from typing import Any
@@ -122,14 +121,6 @@ def run_variant(variant: str, days: float) -> tuple[list[dict[str, Any]], float]
     return ctrl.steps, time.perf_counter() - t0
 
 
-def _git_commit() -> str | None:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, cwd=Path(__file__).parent, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
-
-
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--days", type=float, default=3.0)
@@ -139,10 +130,12 @@ def main() -> None:
     ap.add_argument("--from-kept", action="store_true",
                     help="summarise the steps kept in --keep by an earlier run instead of running")
     args = ap.parse_args()
+    from bench_quality import git_commit  # benchmarks/ is the script's folder
+
     if args.from_kept and args.keep is None:
         ap.error("--from-kept needs --keep DIR")
     out: dict[str, Any] = {"days": args.days, "same_plan_tolerance_rel": SAME,
-                           "git_commit": _git_commit(), "complete": False,
+                           "git_commit": git_commit(), "complete": False,
                            "machine": {"python": platform.python_version(),
                                        "cores": os.cpu_count()}}
     before = json.loads(args.out.read_text()) if args.from_kept and args.out.exists() else {}

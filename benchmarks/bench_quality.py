@@ -126,7 +126,8 @@ def summarise(runs: dict[float, dict[str, dict[str, Any]]]) -> dict[str, Any]:
     return out
 
 
-def _git_commit() -> str | None:
+def git_commit() -> str | None:
+    """The checkout's short commit (None outside git), recorded with the figures."""
     try:
         return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                               text=True, cwd=Path(__file__).parent, check=True).stdout.strip()
@@ -150,7 +151,7 @@ def main() -> None:
     out: dict[str, Any] = {"days": args.days, "target_rel": TARGET_REL,
                            "target_converged": TARGET_CONVERGED, "perturbations": eps_list,
                            "perturbed": "seedling weight x (1 + eps)", "workers": args.workers,
-                           "git_commit": _git_commit(), "complete": False,
+                           "git_commit": git_commit(), "complete": False,
                            "machine": {"python": platform.python_version(),
                                        "cores": os.cpu_count()},
                            "load_average_1min_at_start": os.getloadavg()[0]}
