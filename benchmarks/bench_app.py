@@ -20,6 +20,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from machine import machine_info  # benchmarks/ is the script's folder
+
 from ghmpc.app.server import CHROMIUM, CHROMIUM_ARGS, serve_app
 from ghmpc.scenario.spec import ControlSpec
 
@@ -131,7 +133,7 @@ def main() -> None:
     import playwright
     import streamlit
 
-    result["machine"] = {"platform": platform.platform(), "python": platform.python_version(),
+    result["machine"] = {**machine_info(), "platform": platform.platform(), "python": platform.python_version(),
                          "cpus": os.cpu_count(), "streamlit": streamlit.__version__,
                          "playwright": getattr(playwright, "__version__", "?"),
                          "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}

@@ -36,6 +36,8 @@ import urllib.request
 from pathlib import Path
 from typing import Any
 
+from machine import machine_info  # benchmarks/ is the script's folder
+
 from ghmpc.app.server import CHROMIUM, CHROMIUM_ARGS, serve_app
 
 OUT = Path(__file__).parent / "results" / "app_load.json"
@@ -354,7 +356,7 @@ def main() -> None:
     import playwright
     import streamlit
 
-    result["machine"] = {"platform": platform.platform(), "python": platform.python_version(),
+    result["machine"] = {**machine_info(), "platform": platform.platform(), "python": platform.python_version(),
                          "cpus": os.cpu_count(), "streamlit": streamlit.__version__,
                          "playwright": getattr(playwright, "__version__", "?"),
                          "commit": subprocess.run(["git", "rev-parse", "--short", "HEAD"],

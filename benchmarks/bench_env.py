@@ -14,6 +14,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from machine import machine_info  # benchmarks/ is the script's folder
 
 import ghmpc.env  # noqa: F401  (registers ghmpc/Greenhouse-v0)
 from ghmpc.scenario import RunSettings
@@ -60,7 +61,7 @@ def main() -> None:
     envs.close()
     results["async_2_plants"] = {"build_s": build, "episode_s": vec, "steps": 720}
     print("async", json.dumps(results["async_2_plants"]))
-    results["machine"] = {"python": platform.python_version(), "processor": platform.processor(),
+    results["machine"] = {**machine_info(), "python": platform.python_version(), "processor": platform.processor(),
                           "cores": __import__("os").cpu_count(),
                           "note": "2 cores shared with other work when measured"}
     results["target"] = "one 1-day episode at 120 s with random actions <= 2 s (issue 15)"

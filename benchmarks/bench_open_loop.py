@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from machine import machine_info  # benchmarks/ is the script's folder
 
 from ghmpc.model import GreenhouseModel
 from ghmpc.scenario.weather import DEFAULT_START, prepare_weather
@@ -56,7 +57,7 @@ def main() -> None:
         }
     report = {
         "benchmark": "open loop, 1 day at 120 s (720 steps), corrected model, offline default",
-        "machine": {"python": platform.python_version(), "processor": platform.processor(),
+        "machine": {**machine_info(), "python": platform.python_version(), "processor": platform.processor(),
                     "cores": __import__("os").cpu_count()},
         "model_build_s": t_model,
         "weather_and_disturbances_s": t_data,

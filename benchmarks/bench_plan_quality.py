@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from machine import machine_info  # benchmarks/ is the script's folder
 
 OUT = Path(__file__).parent / "results" / "plan_quality.json"
 #: Objective values closer than this, relative to max(|IPOPT's value|, 1), count as the same
@@ -136,7 +137,7 @@ def main() -> None:
         ap.error("--from-kept needs --keep DIR")
     out: dict[str, Any] = {"days": args.days, "same_plan_tolerance_rel": SAME,
                            "git_commit": git_commit(), "complete": False,
-                           "machine": {"python": platform.python_version(),
+                           "machine": {**machine_info(), "python": platform.python_version(),
                                        "cores": os.cpu_count()}}
     before = json.loads(args.out.read_text()) if args.from_kept and args.out.exists() else {}
     for variant in args.variants.split(","):

@@ -38,6 +38,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
+from machine import machine_info  # benchmarks/ is the script's folder
+
 OUT = Path(__file__).parent / "results" / "quality.json"
 TARGET_REL = 0.005
 TARGET_CONVERGED = 0.995
@@ -152,7 +154,7 @@ def main() -> None:
                            "target_converged": TARGET_CONVERGED, "perturbations": eps_list,
                            "perturbed": "seedling weight x (1 + eps)", "workers": args.workers,
                            "git_commit": git_commit(), "complete": False,
-                           "machine": {"python": platform.python_version(),
+                           "machine": {**machine_info(), "python": platform.python_version(),
                                        "cores": os.cpu_count()},
                            "load_average_1min_at_start": os.getloadavg()[0]}
     runs: dict[str, dict[float, dict[str, dict[str, Any]]]] = {v: {} for v in variants}

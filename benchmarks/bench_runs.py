@@ -26,6 +26,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from machine import machine_info  # benchmarks/ is the script's folder
+
 OUT = Path(__file__).parent / "results" / "runs.json"
 GHMPC = [sys.executable, "-m", "ghmpc.cli"]
 TARGETS_S = {"run_1day_nempc_cached": 15.0, "make_run_league": 60.0,
@@ -89,7 +91,7 @@ def main() -> None:
         r["measured_at"] = now
     previous = json.loads(OUT.read_text()).get("runs", {}) if OUT.exists() else {}
     OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps({"machine": {"cores": os.cpu_count()},
+    OUT.write_text(json.dumps({"machine": {**machine_info(), "cores": os.cpu_count()},
                                "runs": {**previous, **results}}, indent=2))
     print(json.dumps(results, indent=1))
 

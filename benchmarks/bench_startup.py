@@ -21,6 +21,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from machine import machine_info  # benchmarks/ is the script's folder
+
 OUT = Path(__file__).parent / "results" / "startup.json"
 
 
@@ -91,7 +93,7 @@ def main() -> None:
     ap.add_argument("--skip-cold", action="store_true")
     args = ap.parse_args()
     out: dict[str, object] = json.loads(OUT.read_text()) if OUT.exists() else {}
-    out["machine"] = {"python": platform.python_version(), "cores": os.cpu_count()}
+    out["machine"] = {**machine_info(), "python": platform.python_version(), "cores": os.cpu_count()}
     if not args.skip_worker:
         from ghmpc.experiments.execution import dask_client
 

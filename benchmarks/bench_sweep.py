@@ -19,6 +19,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from machine import machine_info  # benchmarks/ is the script's folder
+
 OUT = Path(__file__).parent / "results" / "sweep.json"
 PLACES = ["Bratislava", "Madrid", "Oslo", "Amsterdam"]
 
@@ -73,7 +75,7 @@ def main() -> None:
     best = {w: min(float(r["wall_s"]) for r in rs) for w, rs in results.items()}
     ratio = best["1"] / best["2"]
     payload = {
-        "machine": {"python": platform.python_version(), "cores": os.cpu_count(),
+        "machine": {**machine_info(), "python": platform.python_version(), "cores": os.cpu_count(),
                     "load_average_before": load0, "load_average_after": os.getloadavg()},
         "scenarios": {"places": PLACES, "controllers": ["rule", "none"], "days": args.days,
                       "dt_s": 120.0},

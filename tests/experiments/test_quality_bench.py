@@ -4,6 +4,7 @@ IPOPT's spread around its unperturbed run (docs/control.md, "Quality")."""
 from __future__ import annotations
 
 import importlib.util
+import sys
 from pathlib import Path
 
 import pytest
@@ -11,12 +12,22 @@ import pytest
 BENCH = Path(__file__).parents[2] / "benchmarks" / "bench_quality.py"
 
 
-def _bench():
-    spec = importlib.util.spec_from_file_location("bench_quality", BENCH)
+def load_bench(name: str):
+    """A script of benchmarks/ as a module (its own imports resolved from that folder, as
+    when it runs)."""
+    spec = importlib.util.spec_from_file_location(name, BENCH.with_name(f"{name}.py"))
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    sys.path.insert(0, str(BENCH.parent))
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(BENCH.parent))
     return module
+
+
+def _bench():
+    return load_bench("bench_quality")
 
 
 def _row(money: float, net: float, conv: float = 1.0, cpu: float = 1.0) -> dict:
@@ -56,12 +67,7 @@ def test_a_median_beyond_the_target_is_not_met_and_an_unfinished_pair_is_left_ou
 
 
 def _plan_bench():
-    path = BENCH.with_name("bench_plan_quality.py")
-    spec = importlib.util.spec_from_file_location("bench_plan_quality", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_bench("bench_plan_quality")
 
 
 class _Answer:

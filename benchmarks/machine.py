@@ -1,0 +1,120 @@
+"""What machine a benchmark ran on, and how fast it was that day (docs/control.md, "Machines").
+
+The same code on the same scenario took 12.0 s for a 1-day ``ghmpc run`` one session and
+23.8 s the next (median step 7.2 and 15.0 ms): the work root had been moved to another host,
+which no benchmark file could tell, since they recorded the core count only. Every file now
+records the processor and a calibration: three fixed workloads of the kinds a closed loop is
+made of (the interpreter, small numpy kernels, CasADi's SX virtual machine), timed best of
+five. Figures from two machines compare through the ratio of their calibrations, not
+as they stand.
+
+Used by the scripts of this folder (``from machine import machine_info``).
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from collections.abc import Callable
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+CPUINFO = Path("/proc/cpuinfo")
+
+
+def cpu_from_cpuinfo(text: str) -> dict[str, Any]:
+    """The first processor's model name, clock (MHz) and AVX2/FMA flags from the text of
+    ``/proc/cpuinfo`` (``None`` where a field is missing)."""
+    fields: dict[str, str] = {}
+    for line in text.splitlines():
+        if not line.strip():
+            if fields:
+                break  # the first processor's block only
+            continue
+        key, sep, value = line.partition(":")
+        if sep:
+            fields.setdefault(key.strip(), value.strip())
+    flags = set(fields.get("flags", "").split())
+    mhz = fields.get("cpu MHz")
+    try:
+        clock = float(mhz) if mhz is not None else None
+    except ValueError:
+        clock = None
+    return {"cpu_model": fields.get("model name"), "cpu_mhz": clock,
+            "avx2": "avx2" in flags if flags else None,
+            "fma": "fma" in flags if flags else None}
+
+
+def _best_of(fn: Callable[[], object], repeat: int = 5) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _python_loop() -> float:
+    acc = 0.0
+    for i in range(300_000):
+        acc += (i % 7) * 0.5 - (i % 3)
+    return acc
+
+
+def _numpy_kernels() -> None:
+    rng = np.random.default_rng(0)
+    H = rng.standard_normal((30, 20, 20))
+    v = rng.standard_normal((30, 20))
+    for _ in range(2_000):
+        np.einsum("kij,kj->ki", H, v)
+
+
+@cache
+def _sx_function() -> Any:
+    import casadi as ca
+
+    rng = np.random.default_rng(1)
+    M = ca.DM(0.2 * rng.standard_normal((20, 20)))
+    x = ca.SX.sym("x", 20)
+    y = x
+    for _ in range(20):
+        y = ca.tanh(ca.mtimes(M, y) + 0.1)
+    return ca.Function("calibration", [x], [y])
+
+
+def _casadi_vm() -> None:
+    f = _sx_function()
+    x = np.linspace(-1.0, 1.0, 20)
+    for _ in range(2_000):
+        f(x)
+
+
+@cache
+def calibration() -> dict[str, float]:
+    """Seconds, best of five, of three fixed workloads (lower is faster); one-off cost about
+    a second."""
+    _sx_function()  # built outside the timing
+    return {"python_loop_s": _best_of(_python_loop), "numpy_kernels_s": _best_of(_numpy_kernels),
+            "casadi_sx_vm_s": _best_of(_casadi_vm)}
+
+
+def machine_info(calibrate: bool = True) -> dict[str, Any]:
+    """The machine's description for a benchmark file: platform, Python, cores, processor and
+    (``calibrate``) the :func:`calibration` timings with the load average when they ran."""
+    try:
+        cpu = cpu_from_cpuinfo(CPUINFO.read_text())
+    except OSError:
+        cpu = cpu_from_cpuinfo("")
+    out: dict[str, Any] = {"platform": platform.platform(), "python": platform.python_version(),
+                           "cores": os.cpu_count(), **cpu}
+    if calibrate:
+        out["calibration"] = calibration()
+        out["load_average_at_calibration"] = list(os.getloadavg())
+    return out
+
+
+__all__ = ["calibration", "cpu_from_cpuinfo", "machine_info"]

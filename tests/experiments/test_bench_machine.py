@@ -1,0 +1,36 @@
+"""benchmarks/machine.py: which processor a benchmark file was measured on (docs/control.md,
+"Machines")."""
+
+from __future__ import annotations
+
+from .test_quality_bench import load_bench
+
+EPYC = """processor\t: 0
+vendor_id\t: AuthenticAMD
+model name\t: AMD EPYC
+cpu MHz\t\t: 1996.248
+flags\t\t: fpu vme sse2 avx fma avx2
+
+processor\t: 1
+model name\t: Some Other CPU
+cpu MHz\t\t: 3000.000
+flags\t\t: fpu
+"""
+
+
+def test_the_first_processor_is_read_from_cpuinfo():
+    m = load_bench("machine")
+    cpu = m.cpu_from_cpuinfo(EPYC)
+    assert cpu == {"cpu_model": "AMD EPYC", "cpu_mhz": 1996.248, "avx2": True, "fma": True}
+    no_avx = m.cpu_from_cpuinfo("model name : Old\ncpu MHz : n/a\nflags : fpu sse2\n")
+    assert no_avx == {"cpu_model": "Old", "cpu_mhz": None, "avx2": False, "fma": False}
+    assert m.cpu_from_cpuinfo("") == {"cpu_model": None, "cpu_mhz": None, "avx2": None,
+                                      "fma": None}
+
+
+def test_a_machine_description_without_calibration_has_no_timings(monkeypatch, tmp_path):
+    m = load_bench("machine")
+    monkeypatch.setattr(m, "CPUINFO", tmp_path / "missing")  # not Linux: no /proc/cpuinfo
+    info = m.machine_info(calibrate=False)
+    assert info["cpu_model"] is None and info["cores"] >= 1
+    assert "calibration" not in info
