@@ -20,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from machine import machine_info  # benchmarks/ is the script's folder
+from machine import calibration, machine_info  # benchmarks/ is the script's folder
 
 from ghmpc.app.server import CHROMIUM, CHROMIUM_ARGS, serve_app
 from ghmpc.scenario.spec import ControlSpec
@@ -126,6 +126,7 @@ def main() -> None:
     parser.add_argument("--dt", type=float, default=120.0)
     parser.add_argument("--horizon", type=int, default=30)
     args = parser.parse_args()
+    at_start = calibration()
     load_before = os.getloadavg() if hasattr(os, "getloadavg") else None
     result = bench(args.days, args.dt, args.horizon)
     result["load_average_1_5_15"] = {"before": load_before,
@@ -133,7 +134,7 @@ def main() -> None:
     import playwright
     import streamlit
 
-    result["machine"] = {**machine_info(), "platform": platform.platform(), "python": platform.python_version(),
+    result["machine"] = {**machine_info(at_start=at_start), "platform": platform.platform(), "python": platform.python_version(),
                          "cpus": os.cpu_count(), "streamlit": streamlit.__version__,
                          "playwright": getattr(playwright, "__version__", "?"),
                          "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}

@@ -29,7 +29,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from machine import machine_info  # benchmarks/ is the script's folder
+from machine import calibration, machine_info  # benchmarks/ is the script's folder
 
 from ghmpc.control import blasfeo
 from ghmpc.control.base import Forecast
@@ -211,13 +211,15 @@ def main() -> None:
     if args.one:
         print(json.dumps(bench(args.one, args.steps)))
         return
+    at_start = calibration()
     results = {}
     for name in args.configs.split(","):
         results[name] = bench(name.strip(), args.steps)
         print(name, json.dumps(results[name], indent=1))
     prev = json.loads(OUT.read_text()) if OUT.exists() else {}
     prev.setdefault("runs", {}).update(results)
-    prev["machine"] = {**machine_info(), "python": platform.python_version(), "cores": os.cpu_count()}
+    prev["machine"] = {**machine_info(at_start=at_start), "python": platform.python_version(),
+                       "cores": os.cpu_count()}
     prev["targets"] = TARGETS
     prev["against_targets"] = {"configs": list(results), **against_targets(results)}
     prev["reference_platform"] = {"collocation_N30_median_s": 0.48, "euler_N30_median_s": 0.154,

@@ -158,6 +158,9 @@ def main() -> None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(out, indent=2))
     out["complete"] = True
+    if not args.from_kept:
+        out["machine"] = {**out["machine"],
+                          **machine_info(at_start=out["machine"]["calibration"])}
     args.out.write_text(json.dumps(out, indent=2))
 
 

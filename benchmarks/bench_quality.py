@@ -176,6 +176,7 @@ def main() -> None:
             args.out.write_text(json.dumps(out, indent=2))
     out.update(complete=True, wall_s=time.perf_counter() - t0,
                load_average_1min_at_end=os.getloadavg()[0])
+    out["machine"] = {**out["machine"], **machine_info(at_start=out["machine"]["calibration"])}
     args.out.write_text(json.dumps(out, indent=2))
     for name in variants:
         s = out[name]

@@ -26,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from machine import machine_info  # benchmarks/ is the script's folder
+from machine import calibration, machine_info  # benchmarks/ is the script's folder
 
 OUT = Path(__file__).parent / "results" / "runs.json"
 GHMPC = [sys.executable, "-m", "ghmpc.cli"]
@@ -52,6 +52,7 @@ def main() -> None:
     ap.add_argument("--skip-cold", action="store_true", help="skip the empty-cache run")
     ap.add_argument("--fifteen-days", action="store_true", help="also a 15-day NMPC run")
     args = ap.parse_args()
+    at_start = calibration()
     env = {**os.environ, "MPLBACKEND": "Agg"}
     env.pop("GHMPC_JIT", None)
     results: dict[str, object] = {}
@@ -91,7 +92,7 @@ def main() -> None:
         r["measured_at"] = now
     previous = json.loads(OUT.read_text()).get("runs", {}) if OUT.exists() else {}
     OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps({"machine": {**machine_info(), "cores": os.cpu_count()},
+    OUT.write_text(json.dumps({"machine": {**machine_info(at_start=at_start), "cores": os.cpu_count()},
                                "runs": {**previous, **results}}, indent=2))
     print(json.dumps(results, indent=1))
 

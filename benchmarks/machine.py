@@ -6,7 +6,10 @@ which no benchmark file could tell, since they recorded the core count only. Eve
 records the processor and a calibration: three fixed workloads of the kinds a closed loop is
 made of (the interpreter, small numpy kernels, CasADi's SX virtual machine), timed best of
 five. Figures from two machines compare through the ratio of their calibrations, not
-as they stand.
+as they stand. The same host's speed also drifts within minutes (the calibration took 0.068
+and 0.113 s for the interpreter's loop before and after one 5-minute benchmark), so a script
+that runs for minutes calibrates at its start and again when it writes
+(``calibration_at_start``, ``calibration``).
 
 Used by the scripts of this folder (``from machine import machine_info``).
 """
@@ -93,18 +96,19 @@ def _casadi_vm() -> None:
         f(x)
 
 
-@cache
 def calibration() -> dict[str, float]:
-    """Seconds, best of five, of three fixed workloads (lower is faster); one-off cost about
-    a second."""
+    """Seconds, best of five, of three fixed workloads (lower is faster), now; about a
+    second."""
     _sx_function()  # built outside the timing
     return {"python_loop_s": _best_of(_python_loop), "numpy_kernels_s": _best_of(_numpy_kernels),
             "casadi_sx_vm_s": _best_of(_casadi_vm)}
 
 
-def machine_info(calibrate: bool = True) -> dict[str, Any]:
+def machine_info(calibrate: bool = True, at_start: dict[str, float] | None = None
+                 ) -> dict[str, Any]:
     """The machine's description for a benchmark file: platform, Python, cores, processor and
-    (``calibrate``) the :func:`calibration` timings with the load average when they ran."""
+    (``calibrate``) the :func:`calibration` timings now with the load average when they ran,
+    and ``at_start``, the script's own :func:`calibration` from its start, if given."""
     try:
         cpu = cpu_from_cpuinfo(CPUINFO.read_text())
     except OSError:
@@ -114,6 +118,8 @@ def machine_info(calibrate: bool = True) -> dict[str, Any]:
     if calibrate:
         out["calibration"] = calibration()
         out["load_average_at_calibration"] = list(os.getloadavg())
+    if at_start is not None:
+        out["calibration_at_start"] = at_start
     return out
 
 
