@@ -1,15 +1,19 @@
 """What machine a benchmark ran on, and how fast it was that day (docs/control.md, "Machines").
 
-The same code on the same scenario took 12.0 s for a 1-day ``ghmpc run`` one session and
-23.8 s the next (median step 7.2 and 15.0 ms): the work root had been moved to another host,
-which no benchmark file could tell, since they recorded the core count only. Every file now
-records the processor and a calibration: three fixed workloads of the kinds a closed loop is
-made of (the interpreter, small numpy kernels, CasADi's SX virtual machine), timed best of
-five. Figures from two machines compare through the ratio of their calibrations, not
-as they stand. The same host's speed also drifts within minutes (the calibration took 0.068
-and 0.113 s for the interpreter's loop before and after one 5-minute benchmark), so a script
-that runs for minutes calibrates at its start and again when it writes
-(``calibration_at_start``, ``calibration``).
+The same code on the same scenario, with the same solver statuses to the count, took 12.0 s
+for a 1-day ``ghmpc run`` one session and 23.8 s the next (median step 7.2 and 15.0 ms), and
+no benchmark file could say why: they recorded the core count only. Every file now records
+the processor and a calibration: three fixed workloads of the kinds a closed loop is made of
+(the interpreter, small numpy kernels, CasADi's SX virtual machine), timed best of five. On
+this work root's host (two cores of an AMD EPYC, 2.0 GHz) the interpreter's loop took
+0.068-0.113 s through one session and 0.031 s at the start of the next, the same processor:
+the host's speed varies 2-3.6x from phase to phase, and figures from two phases (or two
+machines) compare through the ratio of their calibrations, not as they stand. It also drifts
+within minutes (0.068 and 0.113 s before and after one 5-minute benchmark), so a script that
+runs for minutes calibrates at its start and again when it writes (``calibration_at_start``,
+``calibration``) and records how far the two differ (``calibration_drift``, the largest
+ratio of the two timings over the three workloads; a warning on stderr beyond
+:data:`DRIFT_WARN`): a file whose drift is large was measured across two phases.
 
 Used by the scripts of this folder (``from machine import machine_info``).
 """
@@ -18,6 +22,7 @@ from __future__ import annotations
 
 import os
 import platform
+import sys
 import time
 from collections.abc import Callable
 from functools import cache
@@ -27,6 +32,9 @@ from typing import Any
 import numpy as np
 
 CPUINFO = Path("/proc/cpuinfo")
+#: a start-to-end calibration ratio beyond which a script warns that its figures span two
+#: phases of the host (the best-of-five timings of one phase agree within about 5 %)
+DRIFT_WARN = 1.25
 
 
 def cpu_from_cpuinfo(text: str) -> dict[str, Any]:
@@ -104,6 +112,14 @@ def calibration() -> dict[str, float]:
             "casadi_sx_vm_s": _best_of(_casadi_vm)}
 
 
+def calibration_drift(a: dict[str, float], b: dict[str, float]) -> float:
+    """The largest ratio, slower over faster, of two :func:`calibration` results over the
+    workloads both have (1.0: the same speed; ``nan`` if they share none)."""
+    ratios = [max(a[k], b[k]) / min(a[k], b[k]) for k in a.keys() & b.keys()
+              if min(a[k], b[k]) > 0]
+    return max(ratios) if ratios else float("nan")
+
+
 def machine_info(calibrate: bool = True, at_start: dict[str, float] | None = None
                  ) -> dict[str, Any]:
     """The machine's description for a benchmark file: platform, Python, cores, processor and
@@ -120,7 +136,13 @@ def machine_info(calibrate: bool = True, at_start: dict[str, float] | None = Non
         out["load_average_at_calibration"] = list(os.getloadavg())
     if at_start is not None:
         out["calibration_at_start"] = at_start
+        if calibrate:
+            drift = calibration_drift(at_start, out["calibration"])
+            out["calibration_drift"] = drift
+            if drift > DRIFT_WARN:
+                print(f"machine: the calibration changed {drift:.2f}x between the script's start "
+                      "and its end: its figures span two speeds of this host", file=sys.stderr)
     return out
 
 
-__all__ = ["calibration", "cpu_from_cpuinfo", "machine_info"]
+__all__ = ["DRIFT_WARN", "calibration", "calibration_drift", "cpu_from_cpuinfo", "machine_info"]

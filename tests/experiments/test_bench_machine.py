@@ -34,3 +34,25 @@ def test_a_machine_description_without_calibration_has_no_timings(monkeypatch, t
     info = m.machine_info(calibrate=False)
     assert info["cpu_model"] is None and info["cores"] >= 1
     assert "calibration" not in info
+
+
+def test_the_drift_is_the_largest_ratio_over_shared_workloads():
+    m = load_bench("machine")
+    start = {"python_loop_s": 0.031, "numpy_kernels_s": 0.018, "casadi_sx_vm_s": 0.15}
+    later = {"python_loop_s": 0.062, "numpy_kernels_s": 0.009, "casadi_sx_vm_s": 0.15,
+             "only_here_s": 9.0}
+    assert abs(m.calibration_drift(start, later) - 2.0) < 1e-12  # slower or faster alike
+    assert m.calibration_drift(start, start) == 1.0
+    assert m.calibration_drift({"a": 1.0}, {"b": 1.0}) != m.calibration_drift({"a": 1.0}, {"b": 1.0})
+
+
+def test_a_drift_beyond_the_threshold_is_recorded_and_warned(monkeypatch, capsys):
+    m = load_bench("machine")
+    start = {"python_loop_s": 0.03, "numpy_kernels_s": 0.02, "casadi_sx_vm_s": 0.15}
+    monkeypatch.setattr(m, "calibration", lambda: {k: 3 * v for k, v in start.items()})
+    info = m.machine_info(at_start=start)
+    assert abs(info["calibration_drift"] - 3.0) < 1e-12
+    assert "changed 3.00x" in capsys.readouterr().err
+    monkeypatch.setattr(m, "calibration", lambda: dict(start))
+    assert m.machine_info(at_start=start)["calibration_drift"] == 1.0
+    assert capsys.readouterr().err == ""
