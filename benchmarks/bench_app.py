@@ -87,7 +87,14 @@ def bench(days: float, dt: float, horizon: int) -> dict[str, object]:
                 t_click = time.perf_counter()
                 page.get_by_role("button", name="▶ Run").click()
                 done = page.get_by_text("finished in", exact=False)
-                expect(done).to_be_visible(timeout=1_800_000)
+                # wait in the page with a native text search every 250 ms: Playwright's own
+                # wait on a text locator re-ran its selector engine over the whole page (a
+                # renderer profile: 2.6 s of DevTools commands in a 14-s run against 0.7 s
+                # this way; a user's browser does neither), then check what it found
+                page.wait_for_function(
+                    "() => document.body.textContent.includes('finished in')",
+                    polling=250, timeout=1_800_000)
+                expect(done).to_be_visible(timeout=60_000)
                 t_finished = time.perf_counter()
                 cpu_after = cpu_seconds()
                 message = done.inner_text()

@@ -26,6 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import pandas as pd
 from machine import calibration, machine_info  # benchmarks/ is the script's folder
 
 OUT = Path(__file__).parent / "results" / "runs.json"
@@ -107,6 +108,15 @@ def _solver_figures(row: object, out: Path) -> None:
     row["converged_share"] = kpis["solver"]["converged_share"]
     row["status_counts"] = kpis["solver"]["status_counts"]
     row["build_s"] = kpis["meta"].get("build_s")
+    # the tail of the step times over the whole run (mpc.json's p99 is over 240 steps, where
+    # the cold first step and two hand-overs already make up 1 %)
+    traj = out / "trajectory.parquet"
+    if traj.exists():
+        t = pd.read_parquet(traj, columns=["solve_time_s"])["solve_time_s"].dropna()
+        if len(t):
+            row["solve_p99_ms"] = 1e3 * float(t.quantile(0.99))
+            row["solve_p99_after_first_step_ms"] = 1e3 * float(t.iloc[1:].quantile(0.99))
+            row["solve_max_ms"] = 1e3 * float(t.max())
 
 
 if __name__ == "__main__":

@@ -22,6 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from machine import calibration, machine_info  # benchmarks/ is the script's folder
+
 OUT = Path(__file__).parent / "results" / "table.json"
 CONTROLLERS = "none,nempc,nempc-money,rule"
 TARGET_MIN = 10.0
@@ -83,6 +85,7 @@ def main() -> None:
     ap.add_argument("--from", dest="src", type=Path, help="a finished table folder to read")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
+    at_start = calibration() if args.src is None else None
     with tempfile.TemporaryDirectory(prefix="ghmpc-bench-table-") as tmp:
         folder = args.src
         out: dict[str, object] = {}
@@ -107,6 +110,7 @@ def main() -> None:
         else:
             out = {"read_from": str(folder)}
         out.update(summarise(folder))
+    out["machine"] = machine_info(calibrate=args.src is None, at_start=at_start)
     out["written_at"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps(out, indent=2))
