@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import re
 import tempfile
 import time
@@ -141,8 +140,7 @@ def main() -> None:
     import playwright
     import streamlit
 
-    result["machine"] = {**machine_info(at_start=at_start), "platform": platform.platform(), "python": platform.python_version(),
-                         "cpus": os.cpu_count(), "streamlit": streamlit.__version__,
+    result["machine"] = {**machine_info(at_start=at_start), "streamlit": streamlit.__version__,
                          "playwright": getattr(playwright, "__version__", "?"),
                          "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     OUT.parent.mkdir(parents=True, exist_ok=True)

@@ -26,9 +26,7 @@ import argparse
 import asyncio
 import json
 import os
-import platform
 import statistics
-import subprocess
 import tempfile
 import threading
 import time
@@ -356,12 +354,8 @@ def main() -> None:
     import playwright
     import streamlit
 
-    result["machine"] = {**machine_info(), "platform": platform.platform(), "python": platform.python_version(),
-                         "cpus": os.cpu_count(), "streamlit": streamlit.__version__,
+    result["machine"] = {**machine_info(), "streamlit": streamlit.__version__,
                          "playwright": getattr(playwright, "__version__", "?"),
-                         "commit": subprocess.run(["git", "rev-parse", "--short", "HEAD"],
-                                                  capture_output=True, text=True,
-                                                  cwd=Path(__file__).parent).stdout.strip(),
                          "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2))

@@ -61,8 +61,7 @@ def main() -> None:
     envs.close()
     results["async_2_plants"] = {"build_s": build, "episode_s": vec, "steps": 720}
     print("async", json.dumps(results["async_2_plants"]))
-    results["machine"] = {**machine_info(), "python": platform.python_version(), "processor": platform.processor(),
-                          "cores": __import__("os").cpu_count(),
+    results["machine"] = {**machine_info(), "processor": platform.processor(),
                           "note": "2 cores shared with other work when measured"}
     results["target"] = "one 1-day episode at 120 s with random actions <= 2 s (issue 15)"
     OUT.parent.mkdir(parents=True, exist_ok=True)

@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import time
@@ -218,8 +217,7 @@ def main() -> None:
         print(name, json.dumps(results[name], indent=1))
     prev = json.loads(OUT.read_text()) if OUT.exists() else {}
     prev.setdefault("runs", {}).update(results)
-    prev["machine"] = {**machine_info(at_start=at_start), "python": platform.python_version(),
-                       "cores": os.cpu_count()}
+    prev["machine"] = machine_info(at_start=at_start)
     prev["targets"] = TARGETS
     prev["against_targets"] = {"configs": list(results), **against_targets(results)}
     prev["reference_platform"] = {"collocation_N30_median_s": 0.48, "euler_N30_median_s": 0.154,

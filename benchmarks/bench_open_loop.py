@@ -57,8 +57,7 @@ def main() -> None:
         }
     report = {
         "benchmark": "open loop, 1 day at 120 s (720 steps), corrected model, offline default",
-        "machine": {**machine_info(), "python": platform.python_version(), "processor": platform.processor(),
-                    "cores": __import__("os").cpu_count()},
+        "machine": {**machine_info(), "processor": platform.processor()},
         "model_build_s": t_model,
         "weather_and_disturbances_s": t_data,
         "spin_up_25h_rk4_s": t_spin,

@@ -19,14 +19,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from machine import machine_info  # benchmarks/ is the script's folder
+from machine import git_commit, machine_info  # benchmarks/ is the script's folder
 
 OUT = Path(__file__).parent / "results" / "plan_quality.json"
 #: Objective values closer than this, relative to max(|IPOPT's value|, 1), count as the same
@@ -131,14 +129,12 @@ def main() -> None:
     ap.add_argument("--from-kept", action="store_true",
                     help="summarise the steps kept in --keep by an earlier run instead of running")
     args = ap.parse_args()
-    from bench_quality import git_commit  # benchmarks/ is the script's folder
 
     if args.from_kept and args.keep is None:
         ap.error("--from-kept needs --keep DIR")
     out: dict[str, Any] = {"days": args.days, "same_plan_tolerance_rel": SAME,
                            "git_commit": git_commit(), "complete": False,
-                           "machine": {**machine_info(), "python": platform.python_version(),
-                                       "cores": os.cpu_count()}}
+                           "machine": machine_info()}
     before = json.loads(args.out.read_text()) if args.from_kept and args.out.exists() else {}
     for variant in args.variants.split(","):
         import pandas as pd

@@ -30,15 +30,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
-import subprocess
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
-from machine import machine_info  # benchmarks/ is the script's folder
+from machine import git_commit, machine_info  # benchmarks/ is the script's folder
 
 OUT = Path(__file__).parent / "results" / "quality.json"
 TARGET_REL = 0.005
@@ -128,15 +126,6 @@ def summarise(runs: dict[float, dict[str, dict[str, Any]]]) -> dict[str, Any]:
     return out
 
 
-def git_commit() -> str | None:
-    """The checkout's short commit (None outside git), recorded with the figures."""
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, cwd=Path(__file__).parent, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
-
-
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--days", type=float, default=3.0)
@@ -154,8 +143,7 @@ def main() -> None:
                            "target_converged": TARGET_CONVERGED, "perturbations": eps_list,
                            "perturbed": "seedling weight x (1 + eps)", "workers": args.workers,
                            "git_commit": git_commit(), "complete": False,
-                           "machine": {**machine_info(), "python": platform.python_version(),
-                                       "cores": os.cpu_count()},
+                           "machine": machine_info(),
                            "load_average_1min_at_start": os.getloadavg()[0]}
     runs: dict[str, dict[float, dict[str, dict[str, Any]]]] = {v: {} for v in variants}
     jobs = [(v, solver, eps) for v in variants for eps in eps_list for solver in ("ipopt", "hpipm")]

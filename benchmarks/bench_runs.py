@@ -93,7 +93,7 @@ def main() -> None:
         r["measured_at"] = now
     previous = json.loads(OUT.read_text()).get("runs", {}) if OUT.exists() else {}
     OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps({"machine": {**machine_info(at_start=at_start), "cores": os.cpu_count()},
+    OUT.write_text(json.dumps({"machine": machine_info(at_start=at_start),
                                "runs": {**previous, **results}}, indent=2))
     print(json.dumps(results, indent=1))
 

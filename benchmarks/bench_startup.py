@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import tempfile
 import time
 from pathlib import Path
@@ -93,7 +92,7 @@ def main() -> None:
     ap.add_argument("--skip-cold", action="store_true")
     args = ap.parse_args()
     out: dict[str, object] = json.loads(OUT.read_text()) if OUT.exists() else {}
-    out["machine"] = {**machine_info(), "python": platform.python_version(), "cores": os.cpu_count()}
+    out["machine"] = machine_info()
     if not args.skip_worker:
         from ghmpc.experiments.execution import dask_client
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import tempfile
 import time
 from pathlib import Path
@@ -75,7 +74,7 @@ def main() -> None:
     best = {w: min(float(r["wall_s"]) for r in rs) for w, rs in results.items()}
     ratio = best["1"] / best["2"]
     payload = {
-        "machine": {**machine_info(), "python": platform.python_version(), "cores": os.cpu_count(),
+        "machine": {**machine_info(),
                     "load_average_before": load0, "load_average_after": os.getloadavg()},
         "scenarios": {"places": PLACES, "controllers": ["rule", "none"], "days": args.days,
                       "dt_s": 120.0},

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import os
 import platform
+import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -120,9 +121,19 @@ def calibration_drift(a: dict[str, float], b: dict[str, float]) -> float:
     return max(ratios) if ratios else float("nan")
 
 
+def git_commit() -> str | None:
+    """The checkout's short commit (None outside git), recorded with the figures."""
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, cwd=Path(__file__).parent, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
 def machine_info(calibrate: bool = True, at_start: dict[str, float] | None = None
                  ) -> dict[str, Any]:
-    """The machine's description for a benchmark file: platform, Python, cores, processor and
+    """The machine's description for a benchmark file: platform, Python, cores, processor, the
+    checkout's commit and
     (``calibrate``) the :func:`calibration` timings now with the load average when they ran,
     and ``at_start``, the script's own :func:`calibration` from its start, if given."""
     try:
@@ -130,7 +141,7 @@ def machine_info(calibrate: bool = True, at_start: dict[str, float] | None = Non
     except OSError:
         cpu = cpu_from_cpuinfo("")
     out: dict[str, Any] = {"platform": platform.platform(), "python": platform.python_version(),
-                           "cores": os.cpu_count(), **cpu}
+                           "cores": os.cpu_count(), **cpu, "git_commit": git_commit()}
     if calibrate:
         out["calibration"] = calibration()
         out["load_average_at_calibration"] = list(os.getloadavg())
@@ -145,4 +156,5 @@ def machine_info(calibrate: bool = True, at_start: dict[str, float] | None = Non
     return out
 
 
-__all__ = ["DRIFT_WARN", "calibration", "calibration_drift", "cpu_from_cpuinfo", "machine_info"]
+__all__ = ["DRIFT_WARN", "calibration", "calibration_drift", "cpu_from_cpuinfo", "git_commit",
+           "machine_info"]

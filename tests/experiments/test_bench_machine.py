@@ -34,6 +34,14 @@ def test_a_machine_description_without_calibration_has_no_timings(monkeypatch, t
     info = m.machine_info(calibrate=False)
     assert info["cpu_model"] is None and info["cores"] >= 1
     assert "calibration" not in info
+    assert "git_commit" in info  # the checkout's commit, or None outside git
+
+
+def test_the_commit_is_none_outside_a_checkout(monkeypatch, tmp_path):
+    m = load_bench("machine")
+    monkeypatch.setattr(m, "__file__", str(tmp_path / "machine.py"))  # not inside any git tree
+    monkeypatch.setenv("GIT_CEILING_DIRECTORIES", str(tmp_path.parent))
+    assert m.git_commit() is None
 
 
 def test_the_drift_is_the_largest_ratio_over_shared_workloads():
