@@ -26,7 +26,8 @@ N = 30  # MPC horizon [intervals]: 30 x 120 s = 1 h
 
 
 def main(days: float = DAYS, dt: float = DT, horizon: int = N) -> dict:
-    # 1. The scenario: the default 25 x 10 m gable house on the shipped default weather, offline.
+    # 1. The scenario: the default 25 x 10 m gable house on the shipped default weather, offline,
+    #    with the default (market) economics: a gas boiler, bought CO2, wholesale lettuce.
     s = Scenario.of(days=days, dt=dt, horizon=horizon, offline=True)
     inputs = prepare_scenario(s)  # model, weather, price, carbon intensity, initial state
     model, series = inputs.model, inputs.series
@@ -49,11 +50,12 @@ def main(days: float = DAYS, dt: float = DT, horizon: int = N) -> dict:
     kpis = compute_kpis(model, frame, dt, series.price[:n], series.carbon_intensity[:n],
                         s.economics, s.limits,
                         solver_cpu_s=frame["cpu_time_s"].to_numpy(float)[:n],
+                        signals={name: v[:n] for name, v in series.signals.items()},  # gas
                         seed_dry_weight=model.x0(s.plant.seed_weight)[list(IX.crop)])
     converged = np.mean(frame["converged"].to_numpy(bool)[:n])
     print(f"{n} steps of {dt:g} s, horizon {horizon}: {result.wall_s:.1f} s, "
           f"{converged:.1%} of the solves converged")
-    print(to_markdown(kpi_table(kpis), floatfmt=",.2f"))
+    print(to_markdown(kpi_table(kpis, specs=model.actuators.specs), floatfmt=",.2f"))
     return kpis
 
 

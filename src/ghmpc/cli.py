@@ -23,12 +23,17 @@ from ghmpc.cli_common import (
     with_options,
 )
 from ghmpc.control import registry
+from ghmpc.control.presets import DEFAULT_PRESET, preset
 from ghmpc.errors import GhmpcError, ParameterError, check_range
 from ghmpc.format import fmt_money
 from ghmpc.interrupt import RunInterrupted, stop_on_signals
-from ghmpc.model.actuators import ACTUATOR_NAMES
+from ghmpc.model.actuators import installed_specs
 from ghmpc.scenario.options import scenario_parameters, with_scenario_options
 from ghmpc.scenario.spec import flat_meta
+
+#: The inputs of ``simulate``: the actuators the default economics preset installs.
+ACTUATOR_NAMES = tuple(s.name for s in installed_specs(preset(DEFAULT_PRESET).heat_source,
+                                                       preset(DEFAULT_PRESET).co2_source))
 
 app = typer.Typer(
     help="ghmpc: greenhouse climate simulation and economic MPC of lettuce production.",
@@ -180,15 +185,15 @@ def simulate(
         _fail(exc)
         return
     out.mkdir(parents=True, exist_ok=True)
-    from ghmpc.sim.simulator import TRAJECTORY_COLUMNS
+    from ghmpc.sim.simulator import contract_frame
 
     frame = res.frame
-    cols = list(TRAJECTORY_COLUMNS) + [c for c in frame.columns if c not in TRAJECTORY_COLUMNS]
-    frame[cols].to_csv(out / "trajectory.csv", index=False, date_format="%Y-%m-%dT%H:%M:%SZ")
+    contract_frame(frame, model.actuators.specs).to_csv(
+        out / "trajectory.csv", index=False, date_format="%Y-%m-%dT%H:%M:%SZ")
     plot_trajectory(frame, out / "trajectory.png",
                     f"open loop, inputs {u} %, {w.location.name}, {variant}",
                     weather=w.weather, timezone=w.location.timezone,
-                    dry_ratio=model.lettuce.dry_ratio)
+                    dry_ratio=model.lettuce.dry_ratio, actuators=model.actuators.specs)
     last = frame.iloc[-1]
     summary = {
         "command": "ghmpc " + " ".join(sys.argv[1:]),

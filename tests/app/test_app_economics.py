@@ -62,21 +62,27 @@ def _run_to_end(app):
     return app
 
 
-def test_the_default_is_the_settings_and_the_paper_page_is_unchanged(at):
+def test_the_default_is_the_settings_market_preset(at):
     from ghmpc.scenario.spec import flat_meta
 
-    assert at.selectbox(key="economics").value == flat_meta("economics").default == "paper"
+    assert at.selectbox(key="economics").value == flat_meta("economics").default == "market"
     assert at.selectbox(key="heat_source").value == flat_meta("heat_source").default
-    assert at.toggle(key="co2_dosing_stop").value is False
-    assert _widgets(at) == _preset_values("paper")
-    assert list(_actuator_table(at).index) == ["Fan", "Heater", "Humidifier", "CO2 generator",
-                                               "Total"]
+    assert at.toggle(key="co2_dosing_stop").value is True
     assert "economics" not in at.query_params and "heat_source" not in at.query_params
 
 
-def test_market_sets_its_prices_and_limits_and_reaches_the_run(at):
-    at.selectbox(key="economics").select("market").run()
+def test_paper_sets_the_references_prices_limits_and_actuators(at):
+    at.selectbox(key="economics").select("paper").run()
     assert not at.exception and not _errors(at), _errors(at)
+    assert _widgets(at) == _preset_values("paper")
+    assert at.toggle(key="co2_dosing_stop").value is False
+    assert list(_actuator_table(at).index) == ["Fan", "Heater", "Humidifier", "CO2 generator",
+                                               "Total"]
+    assert at.query_params["economics"] in ("paper", ["paper"])
+
+
+def test_market_sets_its_prices_and_limits_and_reaches_the_run(at):
+    # the default: no selection needed, and none in the address
     assert _widgets(at) == _preset_values("market")
     assert at.toggle(key="co2_dosing_stop").value is True
     caption = _caption_with(at, "Economics 'market'")
@@ -92,27 +98,27 @@ def test_market_sets_its_prices_and_limits_and_reaches_the_run(at):
     assert co2["carrier"] == "pure_co2"
     assert any("Gas boiler: gas price 0.0400 EUR/kWh" in c.value
                and "Pure CO2 supply: bought at 0.10 EUR/kg" in c.value for c in at.caption)
-    assert at.query_params["economics"] in ("market", ["market"])
+    assert "economics" not in at.query_params
     assert any(c.value.startswith("Gas price: ") for c in at.caption)  # layer 2 names it
     _run_to_end(at)
     (label, rec), = at.session_state["runs"].items()
-    assert label == "#1 rule [market]"
+    assert label == "#1 rule"  # the default preset is not named
     assert rec.settings.economics.preset == "market" and rec.settings.co2_dosing_stop
     names = rec.model.input_names
     assert "boiler" in names and "pure_co2" in names and "heater" not in names
     assert rec.settings.lettuce_price == pytest.approx(PRESETS["market"].lettuce_price)
     assert rec.settings.rh_max == 87.0 and rec.settings.price_air_low == 5.0
     written = json.loads((rec.folder / "scenario.json").read_text())
-    assert written["economics"] == "market" and written["co2_dosing_stop"] is True
+    assert written["economics"] == "market" and RunSettings.from_dict(written).co2_dosing_stop
     assert json.loads((rec.folder / "kpis.json").read_text())["meta"]["economics"] == "market"
 
 
-def test_paper_market_paper_restores_papers_values(at):
-    at.selectbox(key="economics").select("market").run()
+def test_market_paper_market_restores_markets_values(at):
     at.selectbox(key="economics").select("paper").run()
-    assert _widgets(at) == _preset_values("paper")
-    assert at.toggle(key="co2_dosing_stop").value is False
-    assert "Heater" in _actuator_table(at).index
+    at.selectbox(key="economics").select("market").run()
+    assert _widgets(at) == _preset_values("market")
+    assert at.toggle(key="co2_dosing_stop").value is True
+    assert "Gas boiler" in _actuator_table(at).index
     assert "economics" not in at.query_params  # the default leaves the address
 
 
@@ -137,13 +143,13 @@ def test_the_heat_source_is_installed_and_the_actuator_choice_stays_with_its_slo
     at.selectbox(key="heat_source").select("heat_pump").run()
     assert not at.exception and not _errors(at), _errors(at)
     table = _actuator_table(at)
-    assert list(table.index)[1] == "Heat pump" and "CO2 generator" in table.index
+    assert list(table.index)[1] == "Heat pump" and "Pure CO2 supply" in table.index
     assert at.checkbox(key="act_on_heater").value is False
     assert table.loc["Heat pump", "chosen max"] == "0.00"
     assert at.query_params["heat_source"] in ("heat_pump", ["heat_pump"])
-    at.selectbox(key="economics").select("market").run()  # relabels "auto": the choice stays
+    at.selectbox(key="economics").select("paper").run()  # relabels "auto": the choice stays
     assert at.selectbox(key="heat_source").value == "heat_pump"
-    assert list(_actuator_table(at).index)[1:4] == ["Heat pump", "Humidifier", "Pure CO2 supply"]
+    assert list(_actuator_table(at).index)[1:4] == ["Heat pump", "Humidifier", "CO2 generator"]
     assert at.checkbox(key="act_on_heater").value is False
 
 
@@ -202,7 +208,7 @@ def test_a_bad_preset_in_the_address_is_ignored():
     app.query_params["heat_source"] = "coal"
     app.run()
     assert not app.exception and not _errors(app), _errors(app)
-    assert app.selectbox(key="economics").value == "paper"
+    assert app.selectbox(key="economics").value == "market"
     assert app.selectbox(key="heat_source").value == "auto"
     assert "economics" not in app.query_params
 

@@ -79,7 +79,7 @@ def test_app_model_equals_runner_model_when_unchanged():
     assert ours.geometry == theirs.geometry
     assert ours.actuators == theirs.actuators
     changed = layers.build_app_model(s, layers.ActuatorChoice(enabled=(True, True, True, False)))
-    assert changed.actuators.co2.max_actuation == 0
+    assert changed.actuators[theirs.input_names[3]].max_actuation == 0
     assert changed.actuators.fan == theirs.actuators.fan
 
 
@@ -166,8 +166,9 @@ def test_changed_actuators_run_into_a_folder_and_back(tmp_path):
                                     ("weather", "spin-up", "build", "run", "write"))]
     frame = rec.frame
     assert len(frame) == s.n_steps + 1
-    assert rec.model.actuators.heater.max_actuation == 0
-    assert rec.kpis["physical"]["energy_heater_kwh"] == 0
+    heat = rec.model.input_names[1]  # the default preset's heat source
+    assert rec.model.actuators[heat].max_actuation == 0
+    assert rec.kpis["physical"][f"energy_{heat}_kwh"] == 0
     assert rec.choice == choice and rec.settings.actuator_scale[1] == 0.0
     assert (rec.label, rec.number, rec.site) == ("#3 my run", 3, "Greensboro, NC (TMY3 723170)")
     back = pd.read_csv(io.BytesIO(rec.file("csv")))
@@ -412,14 +413,16 @@ def test_energy_series_matches_kpis():
     s = RunSettings(controller="rule", days=0.05, dt=300, offline=True)
     run = layers.run_app_scenario(s)
     es = charts.energy_series(run.result.frame, run.model, s.dt)
-    for a in ("fan", "heater", "humidifier", "co2"):
+    energy = [a for a in run.model.input_names if f"energy_{a}_kwh" in run.kpis["physical"]]
+    assert len(energy) == 3  # bought CO2 is drawn in kg, not kWh
+    for a in energy:
         assert es[f"energy_{a}_kwh"].iloc[-1] == pytest.approx(
             run.kpis["physical"][f"energy_{a}_kwh"], rel=1e-9, abs=1e-12)
         assert es[f"emissions_{a}_kg"].iloc[-1] == pytest.approx(
             run.kpis["physical"][f"emissions_{a}_kg"], rel=1e-9, abs=1e-12)
     for fig in (charts.growth_figure(run.result.frame, run.model),
                 charts.climate_figure(run.result.frame, Limits()),
-                charts.actuation_figure(run.result.frame),
+                charts.actuation_figure(run.result.frame, run.model.actuators.specs),
                 charts.energy_figure(run.result.frame, run.model, s.dt,
                                      run.kpis["physical"]),
                 charts.solver_figure(run.result.frame),

@@ -192,12 +192,21 @@ def _number(text: str) -> float:
     return float(text.replace(",", ""))
 
 
+def _heat_spec(at):
+    """The spec of the heat source the page's economics preset and heat source install."""
+    from ghmpc.app import layers
+
+    return layers.installed_actuators(at.session_state["economics"],
+                                      at.session_state["heat_source"])[1]
+
+
 def test_actuators_disable_and_scale(at):
     before = float(_metric(at, "Power at full output [kW]").replace(",", ""))
     at.checkbox(key="act_on_heater").uncheck()
     at.slider(key="act_scale_fan").set_value(200).run()
     table = next(d.value for d in at.table if "chosen max" in d.value.columns)
-    heater, fan, total = table.loc["Heater"], table.loc["Fan"], table.loc["Total"]
+    heat = _heat_spec(at)  # the default preset's heat source, in the heater's place
+    heater, fan, total = table.loc[heat.label], table.loc["Fan"], table.loc["Total"]
     assert heater["chosen max"] == "0.00" and heater["power at 100 % [kW]"] == "0.00"
     assert _number(fan["chosen max"]) == pytest.approx(2 * _number(fan["auto-sized max"]),
                                                        rel=1e-3)
@@ -350,8 +359,9 @@ def test_changed_actuators_reach_the_run(at):
     _run_to_end(at)
     assert not at.exception and not _errors(at), _errors(at)
     rec = at.session_state["runs"]["#1 rule"]
-    assert rec.model.actuators.heater.max_actuation == 0
-    assert rec.kpis["physical"]["energy_heater_kwh"] == 0
+    heat = _heat_spec(at)
+    assert rec.model.actuators[heat.name].max_actuation == 0
+    assert rec.kpis["physical"][f"energy_{heat.name}_kwh"] == 0
     assert rec.settings.actuator_scale[1] == 0.0  # the scenario file holds the choice
 
 

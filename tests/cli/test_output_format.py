@@ -153,7 +153,8 @@ def test_league_md_has_units_limits_and_totals_over_the_run(tmp_path):
     assert res.exit_code == 0, res.output
     md = " ".join((out / "league.md").read_text().split())
     assert "total over the whole run of 0.1 days, not a rate per day" in md
-    assert "Limits: air 10–30 °C, CO2 at most 1200 ppm, RH at most 90 %" in md
+    # the default (market) preset's limits
+    assert "Limits: air 10–30 °C, CO2 at most 1000 ppm, RH at most 87 %" in md
     assert "| Crop value at end (lettuce) [EUR] |" in md
     assert "| Energy [kWh] |" in md and "| Air below limit [h] |" in md
     assert "| KPI (over the run) | none | rule |" in md

@@ -71,7 +71,7 @@ def test_scenario_file_reproduces_the_run(nempc_run, tmp_path):
     assert res.exit_code == 0, res.output
     a = pd.read_parquet(nempc_run / "trajectory.parquet")
     b = pd.read_parquet(tmp_path / "trajectory.parquet")
-    cols = ["t_air", "co2_ppm", "rh", "x_sdw", "u_fan", "u_heater", "u_humidifier", "u_co2"]
+    cols = ["t_air", "co2_ppm", "rh", "x_sdw", *(c for c in a if c.startswith("u_"))]
     pd.testing.assert_frame_equal(a[cols], b[cols])
 
 
@@ -97,7 +97,7 @@ def test_resume_cli_continues(tmp_path):
     res = runner.invoke(app, [*args, "--resume"])  # finished run: resume is a no-op re-read
     assert res.exit_code == 0, res.output
     again = pd.read_parquet(tmp_path / "trajectory.parquet")
-    pd.testing.assert_frame_equal(first[["t_air", "u_heater"]], again[["t_air", "u_heater"]])
+    pd.testing.assert_frame_equal(first[["t_air", "u_boiler"]], again[["t_air", "u_boiler"]])
 
 
 def test_league_table(tmp_path):

@@ -41,7 +41,7 @@ def test_trajectory_is_physical(one_day):
     assert (f["co2_ppm"] > 300).all()
     # the crop grows: total dry weight at the end exceeds the seedlings'
     assert f["x_sdw"].iloc[-1] + f["x_nsdw"].iloc[-1] > f["x_sdw"].iloc[0] + f["x_nsdw"].iloc[0]
-    assert f["u_heater"].iloc[:-1].eq(50).all()
+    assert f["u_boiler"].iloc[:-1].eq(50).all()  # the default preset's heat source
     assert pd.to_datetime(f["time"]).is_monotonic_increasing
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
@@ -73,7 +74,7 @@ def test_default_powers_match_spec(model):
 
 def test_heater_one_hour_full(model):
     k = compute_kpis(model, frame_of([[0, 100, 0, 0]]), 3600.0, [0.1], [200.0],
-                     Economics(), Limits())
+                     Economics.of_preset("paper"), Limits.of_preset("paper"))
     assert_allclose(k["eur"]["energy_heater"], -0.1 * MAX_POWER["heater"] / 1000, rtol=1e-12)
     # 156.75 kWh × 200 g/kWh × 0.001 EUR/g
     assert_allclose(k["eur"]["co2_heater"], -MAX_POWER["heater"] / 1000 * 200 * 0.001, rtol=1e-12)
@@ -86,7 +87,7 @@ def test_heater_one_hour_full(model):
 def test_spec_costs_per_300s_step(model):
     # docs/model.md, "Actuators": EUR per 300 s step at 100 % and 0.0612 EUR/kWh, and gCO2 per step at 200 g/kWh
     k = compute_kpis(model, frame_of([[100, 100, 100, 100]]), 300.0, 0.0612, 200.0,
-                     Economics(), Limits())
+                     Economics.of_preset("paper"), Limits.of_preset("paper"))
     assert_allclose([-k["eur"][f"energy_{a}"] for a in ACTS],
                     [1.32813e-4, 0.799425, 3.29906e-3, 0.378675], rtol=1e-5)
     assert_allclose([1000 * k["physical"][f"emissions_{a}_kg"] for a in ACTS],
@@ -101,7 +102,7 @@ def test_varying_inputs_prices_and_intensities(model):
     intensity = np.array([100.0, 300.0, 50.0])
     dt = 600.0
     econ = Economics(social_cost_co2=0.002)
-    k = compute_kpis(model, frame_of(u), dt, price, intensity, econ, Limits())
+    k = compute_kpis(model, frame_of(u), dt, price, intensity, econ, Limits.of_preset("paper"))
     for j, a in enumerate(ACTS):
         kwh = [u[i, j] / 100 * MAX_POWER[a] * dt / 3600 / 1000 for i in range(3)]
         cost = -sum(p * e for p, e in zip(price, kwh, strict=True))
@@ -124,7 +125,7 @@ def test_inputs_are_clipped_like_the_actuators(model):
 def test_lettuce_and_seedlings(model):
     # biomass 1.5 + 3.5 = 5 g/m² dry at the start, 3 + 7 = 10 at the end; dry ratio 0.1
     f = frame_of([[0, 0, 0, 0]] * 4)
-    k = compute_kpis(model, f, 3600.0, 0.1, 200.0, Economics(), Limits())
+    k = compute_kpis(model, f, 3600.0, 0.1, 200.0, Economics.of_preset("paper"), Limits.of_preset("paper"))
     assert_allclose(k["eur"]["lettuce_revenue"], 0.0054 * 100.0 * A_C, rtol=1e-12)  # 101.25
     assert_allclose(k["eur"]["seedlings"], -0.0054 * 50.0 * A_C, rtol=1e-12)
     assert_allclose(k["physical"]["fresh_weight_start_g_m2"], 50.0, rtol=1e-12)
@@ -132,18 +133,19 @@ def test_lettuce_and_seedlings(model):
     assert_allclose(k["physical"]["yield_increase_pct"], 100.0, rtol=1e-12)
     assert_allclose(k["physical"]["harvest_kg"], 100.0 * A_C / 1000, rtol=1e-12)
     # seedlings bought before a spin-up that grew them
-    k2 = compute_kpis(model, f, 3600.0, 0.1, 200.0, seed_dry_weight=[0.6, 1.4])
+    k2 = compute_kpis(model, f, 3600.0, 0.1, 200.0, Economics.of_preset("paper"),
+                      seed_dry_weight=[0.6, 1.4])
     assert_allclose(k2["eur"]["seedlings"], -0.0054 * 20.0 * A_C, rtol=1e-12)
     assert_allclose(k2["physical"]["yield_increase_pct"], 400.0, rtol=1e-12)
 
 
 def test_solver_rows(model):
     f = frame_of([[0, 0, 0, 0]] * 2)
-    k = compute_kpis(model, f, 120.0, 0.1, 200.0, Economics(), Limits())
+    k = compute_kpis(model, f, 120.0, 0.1, 200.0, Economics.of_preset("paper"), Limits.of_preset("paper"))
     assert k["eur"]["energy_solver"] == 0.0 and k["eur"]["co2_solver"] == 0.0
     assert k["physical"]["energy_solver_kwh"] == 0.0
     # 1 s + 2 s of CPU at 15 W: 45 J = 1.25e-5 kWh
-    k = compute_kpis(model, f, 120.0, [0.1, 0.3], [200.0, 400.0], Economics(), Limits(),
+    k = compute_kpis(model, f, 120.0, [0.1, 0.3], [200.0, 400.0], Economics.of_preset("paper"), Limits.of_preset("paper"),
                      solver_cpu_s=[1.0, 2.0])
     assert_allclose(k["physical"]["energy_solver_kwh"], 45.0 / 3.6e6, rtol=1e-12)
     assert_allclose(k["eur"]["energy_solver"], -(0.1 * 15 + 0.3 * 30) / 3.6e6, rtol=1e-12)
@@ -158,7 +160,7 @@ def test_total_is_sum_of_rows_and_signs(model):
     rng = np.random.default_rng(3)
     u = rng.uniform(0, 100, size=(12, 4))
     k = compute_kpis(model, frame_of(u), 300.0, rng.uniform(0.01, 0.3, 12),
-                     rng.uniform(50, 500, 12), Economics(), Limits(),
+                     rng.uniform(50, 500, 12), Economics.of_preset("paper"), Limits.of_preset("paper"),
                      solver_cpu_s=rng.uniform(0, 1, 12))
     eur = k["eur"]
     assert set(eur) == {*EUR_ROWS, "total"}
@@ -177,7 +179,7 @@ def test_limit_hours(model):
     co2 = [2000.0, 600.0, 1300.0, 1300.0, 1300.0, 600.0, 1200.0]
     rh = [95.0, 70.0, 70.0, 92.0, 70.0, 70.0, 90.0]
     f = frame_of([[0, 0, 0, 0]] * 6, t_air=t_air, co2=co2, rh=rh)
-    k = compute_kpis(model, f, 600.0, 0.1, 200.0, Economics(), Limits())
+    k = compute_kpis(model, f, 600.0, 0.1, 200.0, Economics.of_preset("paper"), Limits.of_preset("paper"))
     h = k["limits_hours"]
     assert_allclose(h["t_air_below_min"], 2 / 6)
     assert_allclose(h["t_air_above_max"], 1 / 6)
@@ -197,8 +199,8 @@ def test_degree_hours_and_limit_cost(model):
     co2 = [2000.0, 600.0, 1300.0, 1300.0, 1300.0, 600.0, 1200.0]
     rh = [95.0, 70.0, 70.0, 92.0, 70.0, 70.0, 90.0]
     f = frame_of([[0, 0, 0, 0]] * 6, t_air=t_air, co2=co2, rh=rh)
-    lim = Limits(price_air_low=0.5, price_air_high=2.0, price_co2_high=0.2, price_rh_high=0.05)
-    k = compute_kpis(model, f, 600.0, 0.1, 200.0, Economics(), lim)
+    lim = Limits.of_preset("paper")  # 0.5, 2.0, 0.2 and 0.05 EUR, 10-30 °C, 1200 ppm, 90 %
+    k = compute_kpis(model, f, 600.0, 0.1, 200.0, Economics.of_preset("paper"), lim)
     dh = k["degree_hours"]
     h = 600.0 / 3600.0
     assert_allclose(dh["air_low"], (2.0 + 1.0) * h, rtol=1e-9)  # 8 and 9 °C under 10 °C
@@ -210,9 +212,9 @@ def test_degree_hours_and_limit_cost(model):
     assert k["limit_cost"] < 0
     assert_allclose(k["net"], k["total"] + k["limit_cost"], rtol=1e-12)
     assert set(k["limit_cost_eur"]) == {"air_low", "air_high", "co2_high", "rh_high"}
-    free = compute_kpis(model, f, 600.0, 0.1, 200.0, Economics(),
-                        Limits(price_air_low=0, price_air_high=0, price_co2_high=0,
-                               price_rh_high=0))
+    free = compute_kpis(model, f, 600.0, 0.1, 200.0, Economics.of_preset("paper"),
+                        replace(lim, price_air_low=0, price_air_high=0, price_co2_high=0,
+                                price_rh_high=0))
     assert free["limit_cost"] == 0.0 and free["degree_hours"] == dh
 
 
@@ -251,7 +253,7 @@ def test_works_on_a_simulator_trajectory_frame(model):
     inputs = np.array([[0, 100, 0, 0]] * 3, dtype=float)
     times = pd.date_range("2024-10-11", periods=4, freq="5min", tz="UTC")
     f = trajectory_frame(model, times, states, inputs, with_fluxes=False)
-    k = compute_kpis(model, f, 300.0, 0.0612, 200.0, Economics(), Limits())
+    k = compute_kpis(model, f, 300.0, 0.0612, 200.0, Economics.of_preset("paper"), Limits.of_preset("paper"))
     assert_allclose(k["eur"]["energy_heater"], -3 * 0.799425, rtol=1e-5)
     assert_allclose(k["eur"]["lettuce_revenue"], -k["eur"]["seedlings"], rtol=1e-12)
 

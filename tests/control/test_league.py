@@ -24,10 +24,11 @@ def league():
     return runs
 
 
-def test_nempc_beats_the_baselines_on_total_profit(league):
-    totals = {k: v.kpis["total"] for k, v in league.items()}
-    assert totals["nempc"] > totals["none"], totals
-    assert totals["nempc"] > totals["rule"], totals
+def test_nempc_beats_the_baselines_on_net_profit(league):
+    """Scored by one rule, money and the limits' prices (the net): the MPC wins."""
+    nets = {k: v.kpis["net"] for k, v in league.items()}
+    assert nets["nempc"] > nets["none"], nets
+    assert nets["nempc"] > nets["rule"], nets
 
 
 def test_nempc_solves_converge(league):
@@ -39,11 +40,11 @@ def test_nempc_solves_converge(league):
 def test_closed_loop_respects_input_bounds_and_limits(league):
     for name in ("nempc", "nempc-money", "rule"):
         f = league[name].result.frame
-        u = f[["u_fan", "u_heater", "u_humidifier", "u_co2"]].iloc[:-1].to_numpy()
+        u = f[list(league[name].model.actuators.input_columns)].iloc[:-1].to_numpy()
         assert np.all(u >= 0) and np.all(u <= 100), name
-    f = league["nempc"].result.frame
-    assert f["co2_ppm"].max() <= 1200 + 25  # soft limit, small slack allowed
-    assert f["t_air"].min() >= 10 - 0.5
+    f, limits = league["nempc"].result.frame, league["nempc"].settings.limits
+    assert f["co2_ppm"].max() <= limits.co2_max + 25  # the dosing stop, and the plant's lag
+    assert f["t_air"].min() >= limits.t_air_min - 0.5
     # the NMPC keeps the air inside the band at least as well as doing nothing
     hours = {k: v.kpis["limits_hours"] for k, v in league.items()}
     assert sum(hours["nempc"].values()) <= sum(hours["none"].values()) + 0.25
@@ -53,6 +54,7 @@ def test_co2_cost_lowers_emissions(league):
     e_co2 = league["nempc"].kpis["physical"]["emissions_total_kg"]
     e_money = league["nempc-money"].kpis["physical"]["emissions_total_kg"]
     assert e_co2 <= e_money + 1e-9
-    # without the social cost electricity is effectively cheaper: at least as much heating
-    kwh = {k: league[k].kpis["physical"]["energy_heater_kwh"] for k in ("nempc", "nempc-money")}
+    # without the social cost energy is effectively cheaper: at least as much heating
+    heat = league["nempc"].model.input_names[1]
+    kwh = {k: league[k].kpis["physical"][f"energy_{heat}_kwh"] for k in ("nempc", "nempc-money")}
     assert kwh["nempc-money"] >= kwh["nempc"] - 1e-6

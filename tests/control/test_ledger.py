@@ -104,9 +104,9 @@ def test_stage_terms_are_the_ledger_in_physical_units(model, weather, x0):
     assert float(terms["energy"]) == pytest.approx(book["energy"][0, :4].sum(), rel=1e-12)
     assert float(terms["emissions"]) == pytest.approx(book["emissions"][0, :4].sum(), rel=1e-12)
     assert float(terms["limit_cost"]) == pytest.approx(book["limit_cost"].sum(), rel=1e-9)
-    # 3 K below for 300 s at 0.5 EUR per K·h
+    # 3 K below for 300 s at the price of cold air
     assert book["limit_cost"][0, LIMIT_KEYS.index("air_low")] == pytest.approx(
-        -3.0 * 0.5 * DT / 3600, rel=1e-9)
+        -3.0 * limits.price_air_low * DT / 3600, rel=1e-9)
 
 
 def _closed_loop(model, weather, x0, mpc, price, ci, plant):
@@ -132,13 +132,15 @@ def test_applied_stage_values_add_up_to_the_kpi_net_total(model, weather, x0):
     state the plan predicted): the applied stage values of the objective add up to the KPI net
     total (crop increment, energy, CO2 cost and limit cost) to 1e-6 relative."""
     price, ci = _series(weather, STEPS + N + 1)
-    mpc = EconomicMPC(model, MPCSettings(horizon=N, dt=DT))
+    # the paper's cold price, which the MPC trades against heating: the limit cost takes part
+    econ, limits = Economics.of_preset("paper"), Limits.of_preset("paper")
+    mpc = EconomicMPC(model, MPCSettings(horizon=N, dt=DT), economics=econ, limits=limits)
 
     def own_discretisation(x, u, d):
         return mpc.planned_states()[1]
 
     frame, planned = _closed_loop(model, weather, x0, mpc, price, ci, own_discretisation)
-    k = compute_kpis(model, frame, DT, price[:STEPS], ci[:STEPS], Economics(), Limits())
+    k = compute_kpis(model, frame, DT, price[:STEPS], ci[:STEPS], econ, limits)
     assert k["degree_hours"]["air_low"] > 1.0  # the limit cost takes part
     assert k["net"] == pytest.approx(k["total"] + k["limit_cost"], rel=1e-12)
     assert planned.sum() == pytest.approx(k["net"], rel=1e-6)

@@ -107,9 +107,10 @@ def test_a_market_scenario_takes_the_presets_values_and_records_them():
         m.lettuce_price, m.social_cost_co2)
     flat = s.to_dict()
     assert flat["economics"] == "market"
-    assert "economics" not in Scenario().to_dict()  # paper files keep their sweep ids
+    # the market preset is the default, and every scenario.json names its preset
+    assert Scenario() == s and Scenario.of(economics="paper").to_dict()["economics"] == "paper"
     assert "heat_source" not in Scenario().to_dict()
-    assert s.limits.co2_dosing_stop and not Scenario().limits.co2_dosing_stop
+    assert s.limits.co2_dosing_stop and not Scenario.of(economics="paper").limits.co2_dosing_stop
     assert Scenario.from_dict(flat) == s
     # a value of the scenario's own beats the preset's
     own = Scenario.of(economics="market", lettuce_price=0.002)
@@ -121,8 +122,9 @@ def test_the_presets_set_the_humidity_and_cold_limits_growers_set():
     from ghmpc.control.presets import LIMIT_FIELDS
 
     paper, market = PRESETS["paper"], PRESETS["market"]
-    # the paper's preset is today's limits, so reproduce's scenarios do not move
-    assert all(getattr(paper, f) == getattr(Limits(), f) for f in LIMIT_FIELDS)
+    # the default limits are the market preset's; the paper's are reproduce's
+    assert all(getattr(market, f) == getattr(Limits(), f) for f in LIMIT_FIELDS)
+    assert Limits.of_preset("paper") == Scenario.of(economics="paper").limits
     limits = Scenario.of(economics="market").limits
     assert {f: getattr(limits, f) for f in LIMIT_FIELDS} == {
         f: getattr(market, f) for f in LIMIT_FIELDS}
@@ -142,7 +144,9 @@ def test_a_market_scenario_installs_the_boiler_unless_it_names_another_heat_sour
         "fan", "boiler", "humidifier", "pure_co2")
     assert build_model(Scenario.of(economics="market", heat_source="heat_pump")).input_names[1] \
         == "heat_pump"
-    assert build_model(Scenario()).input_names == ("fan", "heater", "humidifier", "co2")
+    assert build_model(Scenario.of(economics="paper")).input_names == (
+        "fan", "heater", "humidifier", "co2")
+    assert build_model(Scenario()).input_names[1] == "boiler"
 
 
 @pytest.mark.parametrize("key, value", [("economics", "cheap"), ("heat_source", "wood")])
@@ -194,7 +198,7 @@ def test_the_nmpc_may_not_dose_above_co2_max_with_the_dosing_stop():
     def allowed(ppm: float) -> float:
         # ppm -> kg m-3 at the air temperature, the ideal gas (docs/model.md, "Auxiliary quantities")
         x[model.state_index.c_co2] = ppm * 1e-6 * k.m_co2 * k.p_atm / (k.r_gas * x[model.state_index.t_air])
-        return float(co2_dosing_allowed(model, x, limits))
+        return float(co2_dosing_allowed(model, x, limits)[0])
 
     assert allowed(limits.co2_max - 50.0) > 0.99
     assert allowed(limits.co2_max + 30.0) < 0.05
@@ -203,8 +207,40 @@ def test_the_nmpc_may_not_dose_above_co2_max_with_the_dosing_stop():
     settings = MPCSettings(horizon=2, dt=DT)
     bounds = model.input_bounds
     with_stop = economic_ocp(model, settings, Economics(), limits, *bounds)
-    without = economic_ocp(model, settings, Economics(), Limits(), *bounds)
-    assert with_stop.ng_stage == without.ng_stage + 1
+    without = economic_ocp(model, settings, Economics(), Limits(co2_dosing_stop=False), *bounds)
+    no_vent = economic_ocp(model, settings, Economics(), Limits(co2_vent_max=100.0), *bounds)
+    # the CO2 stop and the vent stop; the vent stop only below 100 %
+    assert with_stop.ng_stage == without.ng_stage + 2 == no_vent.ng_stage + 1
+
+
+def test_dosing_is_cut_back_as_the_fan_vents_beyond_co2_vent_max():
+    """Full below the threshold, 1 % at full ventilation, linear between (bar the smoothed
+    corner), and concave in the fan, so the (fan, dosing) set it allows is convex."""
+    import casadi as ca
+
+    from ghmpc.control.base import Limits
+    from ghmpc.control.nmpc.problem import co2_dosing_allowed
+
+    model = model_with("boiler")
+    limits = Limits()
+    assert limits.co2_dosing_stop and limits.co2_vent_max == PRESETS["market"].co2_vent_max == 30
+    fan = model.input_names.index("fan")
+    u = ca.SX.sym("u", model.n_u)
+    _, vent = co2_dosing_allowed(model, np.asarray(model.x0(), float), limits, u)
+    f = ca.Function("f", [u], [vent, ca.hessian(vent, u)[0]])
+
+    def at(pct: float) -> tuple[float, float]:
+        v = np.zeros(model.n_u)
+        v[fan] = pct
+        value, hess = f(v)
+        return float(value), float(hess[fan, fan])
+
+    assert at(0.0)[0] > 0.999 and at(20.0)[0] > 0.99
+    assert at(100.0)[0] == pytest.approx(0.01, abs=1e-6)
+    assert at(65.0)[0] == pytest.approx(1 - 0.99 * 0.35 / 0.7, abs=1e-3)  # on the line
+    assert all(at(p)[1] <= 0.0 for p in (0.0, 25.0, 30.0, 35.0, 60.0, 100.0))  # concave
+    # without the dosing stop, or at 100 %, no vent bound
+    assert len(co2_dosing_allowed(model, model.x0(), Limits(co2_vent_max=100.0), u)) == 1
 
 
 def test_the_dosing_stop_has_a_finite_derivative_far_above_the_limit():
@@ -219,7 +255,7 @@ def test_the_dosing_stop_has_a_finite_derivative_far_above_the_limit():
     from ghmpc.model.model import N_X
 
     x = ca.SX.sym("x", N_X)
-    stop = co2_dosing_allowed(model, x, Limits(co2_dosing_stop=True))
+    (stop,) = co2_dosing_allowed(model, x, Limits(co2_dosing_stop=True))
     f = ca.Function("f", [x], [stop, ca.jacobian(stop, x)])
     x0 = np.asarray(model.x0(), dtype=float).ravel()
     for scale in (0.5, 1.0, 10.0, 100.0):  # 200 to 40,000 ppm

@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from ghmpc.control.base import Economics, Forecast
+from ghmpc.control.base import Economics, Forecast, Limits
 from ghmpc.control.closed_loop import Series, run_closed_loop
 from ghmpc.control.ledger import STAGE_SIGNALS, Ledger
 from ghmpc.control.nmpc.controller import EconomicMPC
@@ -256,8 +256,10 @@ def test_shadow_prices_are_the_dynamics_multipliers_at_the_interval_end(model):
     x0 = initial_state(model, weather, np.zeros(4), dt)
     out = {}
     for tr in ("multiple_shooting", "collocation"):
+        # the paper's: with the market's CO2 limit and dosing stop the CO2 multiplier is ~0
         mpc = EconomicMPC(model, MPCSettings(horizon=n, dt=dt, transcription=tr, substeps=4,
-                                             solver="ipopt"))
+                                             solver="ipopt"),
+                          economics=Economics.of_preset("paper"), limits=Limits.of_preset("paper"))
         mpc.reset(x0, np.zeros(4))
         dec = mpc.decide(0, x0, Forecast(D[: n + 1], np.full(n + 1, 0.0612),
                                          np.full(n + 1, 200.0)))

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from ghmpc.control.base import Forecast
+from ghmpc.control.base import Economics, Forecast, Limits
 from ghmpc.control.nmpc.controller import EconomicMPC
 from ghmpc.control.nmpc.ladder import Outcome
 from ghmpc.control.nmpc.settings import MPCSettings
@@ -40,8 +40,12 @@ def _next_state(model, D, x0, dec):
 
 
 def _mpc(model, solver, transcription="collocation", **kw):
+    # the paper's prices and limits: the market's RH limit lies where this start's RH is, and a
+    # constraint that is active with a zero multiplier slows Newton's steps to a zig-zag that
+    # converges in ~10 iterations, not the 2-3 these tests count
     return EconomicMPC(model, MPCSettings(horizon=N, dt=DT, transcription=transcription,
-                                          solver=solver, **kw))
+                                          solver=solver, **kw),
+                       economics=Economics.of_preset("paper"), limits=Limits.of_preset("paper"))
 
 
 @pytest.mark.parametrize("transcription", ["collocation", "multiple_shooting"])

@@ -20,7 +20,7 @@ from ghmpc.scenario.run import run_scenario  # noqa: E402
 from ghmpc.scenario.settings import RunSettings  # noqa: E402
 from ghmpc.sim.simulator import frame_states, trajectory_frame  # noqa: E402
 
-SHORT = RunSettings(controller="rule", days=0.1, offline=True)
+SHORT = RunSettings(controller="rule", days=0.1, offline=True, economics="paper")  # the reference
 
 
 @pytest.fixture(scope="module")

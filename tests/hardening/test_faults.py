@@ -288,7 +288,9 @@ def test_long_sampling_times_spin_up_finite(dt):
     died blaming the controller). It now takes sub-steps of at most 300 s."""
     s = RunSettings(controller="rule", days=2 * dt / 86400, dt=dt, horizon=1, offline=True)
     run = run_scenario(s)
-    assert np.isfinite(run.result.frame[STATE_INPUT_COLUMNS].to_numpy()[:-1]).all()
+    columns = [c for c in STATE_INPUT_COLUMNS if not c.startswith("u_")]
+    columns += run.model.actuators.input_columns
+    assert np.isfinite(run.result.frame[columns].to_numpy()[:-1]).all()
     assert 5 < run.result.frame["t_air"].iloc[0] < 40
 
 

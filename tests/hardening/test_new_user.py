@@ -312,17 +312,17 @@ def test_help_keeps_its_units(command, units):
 
 
 @pytest.mark.parametrize("command", [["run"], ["league"]])
-def test_help_gives_the_market_presets_values_beside_the_defaults(command):
-    """The settings an economics preset sets show what ``--economics market`` makes of them,
-    not only the paper's default (a market run takes the preset's, not the number shown)."""
+def test_help_gives_the_paper_presets_values_beside_the_defaults(command):
+    """The settings an economics preset sets show what ``--economics paper`` makes of them,
+    not only the market's default (a paper run takes the preset's, not the number shown)."""
     from ghmpc.control.presets import PRESETS
 
     res = runner.invoke(app, [*command, "--help"], env={"COLUMNS": "200"})
     assert res.exit_code == 0, res.output
     text = " ".join(res.output.split())
-    market = PRESETS["market"]
-    assert f"(default: 0.0054; {market.lettuce_price} with --economics market)" in text
-    assert f"(default: 90.0; {market.rh_max} with --economics market)" in text
+    market, paper = PRESETS["market"], PRESETS["paper"]
+    assert f"(default: {market.lettuce_price}; {paper.lettuce_price} with --economics paper)" in text
+    assert f"(default: {market.rh_max}; {paper.rh_max} with --economics paper)" in text
     # a setting no preset touches shows its default alone
     assert "(default: 30.0)" in text and "30.0; " not in text
 

@@ -38,9 +38,9 @@ def test_the_report_states_prices_areas_and_time_zone(run_folder):
     md = " ".join((run_folder / "report.md").read_text().split())
     assert "time zone America/New_York" in md
     assert "floor 250 m², cultivated 187.5 m²" in md  # 25 × 10 m, 75 % cultivated
-    assert "lettuce 5.40 EUR/kg fresh weight" in md
-    assert "social cost of carbon 1,000 EUR/t CO2e" in md
-    assert "Bilal and Känzig" in md  # the source of the default rate
+    assert "lettuce 1.80 EUR/kg fresh weight" in md  # the default (market) preset's
+    assert "social cost of carbon 990 EUR/t CO2e" in md
+    assert "German Environment Agency" in md  # the source of the default rate
 
 
 def test_a_changed_rate_is_stated_as_the_scenario_s(tmp_path):
@@ -139,7 +139,7 @@ def _labels(fig) -> list[str]:
 def test_the_plot_draws_the_limits_and_the_outside_weather(figure):
     fig, _run = figure
     labels = _labels(fig)
-    for part in ("air band 10–30 °C", "RH limit 90 %", "CO2 limit 1200 ppm", "RH outside",
+    for part in ("air band 10–30 °C", "RH limit 87 %", "CO2 limit 1000 ppm", "RH outside",
                  "outside global radiation", "fresh weight"):
         assert any(part in lab for lab in labels), (part, labels)
 

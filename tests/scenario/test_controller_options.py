@@ -66,7 +66,7 @@ def test_the_rule_controller_runs_with_its_options_from_the_command_line(tmp_pat
     # a January night in Greensboro: the set point the options give is the one the rules hold
     cold = json.loads((out / "kpis.json").read_text())
     hot = json.loads((warm / "kpis.json").read_text())
-    heat = "energy_heater_kwh"
+    heat = "energy_boiler_kwh"  # the default (market) preset's heat
     assert hot["physical"][heat] > cold["physical"][heat] > 0
 
 

@@ -59,7 +59,7 @@ def test_a_registered_controller_runs_through_run_scenario(constant, tmp_path):
     run = run_scenario(s, tmp_path / "run", plot=False)
     frame = run.result.frame
     steps = frame.iloc[:s.n_steps]
-    for col in ("u_fan", "u_heater", "u_humidifier", "u_co2"):
+    for col in run.model.actuators.input_columns:
         assert np.allclose(steps[col], LEVEL), col
     assert run.kpis["meta"]["controller"] == "constant"
     # no solver: no solver energy priced, no jit recorded in its checkpoint key
@@ -74,7 +74,10 @@ def test_the_cli_takes_a_registered_controller_and_refuses_an_unknown_one(consta
                               "--out", str(tmp_path / "ok")])
     assert res.exit_code == 0, res.output
     frame = pd.read_parquet(tmp_path / "ok" / "trajectory.parquet")
-    assert np.allclose(frame["u_co2"].iloc[:-1], LEVEL)
+    from ghmpc.scenario.build import build_model
+
+    columns = list(build_model(Scenario.of(controller="constant")).actuators.input_columns)
+    assert np.allclose(frame[columns].iloc[:-1], LEVEL)
     res = runner.invoke(app, ["run", "--controller", "constnat", *SHORT,
                               "--out", str(tmp_path / "bad")])
     assert res.exit_code == 2

@@ -39,15 +39,35 @@ def test_old_scenario_files_load_into_the_sections_and_write_back_the_same():
     assert s.model.variant == "faithful" and s.model.corrections == ("reciprocal_radiation",)
     assert s.limits == Limits(co2_max=1100.0, t_air_min=12.0, t_air_max=28.0, rh_max=85.0,
                               price_air_low=0.4, price_air_high=1.5, price_co2_high=0.1,
-                              price_rh_high=0.02)
+                              price_rh_high=0.02, co2_dosing_stop=False)
     assert s.economics.co2_in_objective is False and s.economics.limit_cost_in_objective is False
     assert s.plant.actuator_scale == (1.0, 0.5, 1.0, 0.0)
     assert s.model_variant().name == "faithful+reciprocal_radiation"
-    assert json.loads(json.dumps(s.to_dict())) == OLD_FILE
+    # written before the presets, it was scored with the paper's, and now says so
+    assert s.economics.preset == "paper"
+    assert json.loads(json.dumps(s.to_dict())) == {**OLD_FILE, "economics": "paper",
+                                                   "co2_dosing_stop": False}
     # the compatibility view reads the same file by its flat names
     r = RunSettings.from_dict(OLD_FILE)
     assert r.co2_max == 1100.0 and r.controller == "rule" and r.corrections == "reciprocal_radiation"
     assert r.limits == s.limits and r.to_dict() == s.to_dict()
+
+
+def test_a_file_that_names_no_preset_gets_the_default_one_unless_it_is_an_old_record():
+    """A partial file is a user's: the default (market) preset; a complete record without
+    ``economics`` is an older run's: the paper's prices it was scored with, electric heat."""
+    partial = Scenario.from_dict({"days": 2.0, "co2_max": 1100.0})
+    assert partial.economics.preset == "market" and partial.limits.co2_max == 1100.0
+    assert partial.limits.co2_dosing_stop and partial.to_dict()["economics"] == "market"
+    old = Scenario.from_dict({k: v for k, v in OLD_FILE.items()})
+    assert old.economics.preset == "paper" and not old.limits.co2_dosing_stop
+    from ghmpc.scenario.build import installed_sources
+
+    assert installed_sources(old)[0] == "electric" and installed_sources(partial)[0] == "boiler"
+    # one key short of a record: a user's file
+    short = dict(OLD_FILE)
+    short.pop("forecast_seed")
+    assert Scenario.from_dict(short).economics.preset == "market"
 
 
 def test_defaults_of_limits_and_economics_are_theirs():

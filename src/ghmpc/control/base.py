@@ -8,9 +8,9 @@ from typing import Protocol
 
 import numpy as np
 
-from ghmpc.control.presets import DEFAULT_PRESET, PRESET_NAMES
+from ghmpc.control.presets import DEFAULT_PRESET, LIMIT_FIELDS, PRESET_NAMES, PRESETS, preset
 from ghmpc.errors import ParameterError
-from ghmpc.model.actuators import DEFAULT_PRICE, DEFAULT_SOCIAL_COST
+from ghmpc.model.actuators import DEFAULT_PRICE
 from ghmpc.setting import check_settings, setting
 
 #: The priced limit violations, in the order of every per-limit vector.
@@ -21,6 +21,10 @@ LIMIT_UNITS: dict[str, str] = {"air_low": "K", "air_high": "K", "co2_high": "ppm
 #: Size of the unit each price refers to: EUR per (this many units) per hour.
 PRICE_UNIT: dict[str, float] = {"air_low": 1.0, "air_high": 1.0, "co2_high": 100.0,
                                 "rh_high": 1.0}
+
+
+#: The default preset, whose values are the defaults of :class:`Limits` and :class:`Economics`.
+_DEFAULT = PRESETS[DEFAULT_PRESET]
 
 
 def limit_price_unit(key: str) -> str:
@@ -53,21 +57,26 @@ class Limits:
         ventilation, and the workers' exposure limit. [EUR per 100 ppm·h]
     price_rh_high
         Cost of RH above ``rh_max``: Botrytis and downy-mildew risk. [EUR per %RH·h]
+    co2_vent_max
+        With ``co2_dosing_stop``, dosing is cut back while the fan runs above this, linearly to
+        1 % of full dosing at full ventilation: CO2 is not dosed into air that is vented out (a
+        climate computer's CO2 set point lowered as the vents open, Priva Compass manual, "CO2
+        dosing - settings"). [%]
     co2_dosing_stop
         Whether CO2 dosing stops at ``co2_max`` as a hard bound (a climate computer's dosing
         set point), not only at a price the optimiser may outbid (docs/kpis.md, "Economics
         presets").
     """
 
-    co2_max: float = setting(1200.0, "upper CO2 limit", unit="ppm", low=300, high=10000,
+    co2_max: float = setting(_DEFAULT.co2_max, "upper CO2 limit", unit="ppm", low=300, high=10000,
                              label="CO2 max")
-    t_air_min: float = setting(10.0, "lower air temperature limit", unit="°C", low=-20, high=40,
+    t_air_min: float = setting(_DEFAULT.t_air_min, "lower air temperature limit", unit="°C", low=-20, high=40,
                                label="Air min")
     t_air_max: float = setting(30.0, "upper air temperature limit", unit="°C", low=-10, high=60,
                                label="Air max")
-    rh_max: float = setting(90.0, "upper relative humidity limit", unit="%", low=10, high=100,
+    rh_max: float = setting(_DEFAULT.rh_max, "upper relative humidity limit", unit="%", low=10, high=100,
                             label="RH max")
-    price_air_low: float = setting(0.5, "cost of air below the limit",
+    price_air_low: float = setting(_DEFAULT.price_air_low, "cost of air below the limit",
                                    unit=limit_price_unit("air_low"), low=0, high=1000,
                                    label="below it")
     price_air_high: float = setting(2.0, "cost of air above the limit",
@@ -76,12 +85,22 @@ class Limits:
     price_co2_high: float = setting(0.2, "cost of CO2 above the limit",
                                     unit=limit_price_unit("co2_high"), low=0, high=1000,
                                     label="above it")
-    price_rh_high: float = setting(0.05, "cost of RH above the limit",
+    price_rh_high: float = setting(_DEFAULT.price_rh_high, "cost of RH above the limit",
                                    unit=limit_price_unit("rh_high"), low=0, high=1000,
                                    label="above it")
-    co2_dosing_stop: bool = setting(False, "CO2 dosing stops at the CO2 limit, a hard bound "
+    co2_vent_max: float = setting(_DEFAULT.co2_vent_max, "ventilation above which CO2 dosing is "
+                                  "cut back, with the dosing stop (100: never)", unit="%", low=0,
+                                  high=100,
+                                  label="Dosing cut back when venting above")
+    co2_dosing_stop: bool = setting(_DEFAULT.co2_dosing_stop, "CO2 dosing stops at the CO2 limit, a hard bound "
                                     "(the market preset's), not only a price",
                                     label="Stop dosing at CO2 max")
+
+    @classmethod
+    def of_preset(cls, name: str) -> Limits:
+        """The limits the economics preset ``name`` sets (the rest at their defaults)."""
+        chosen = preset(name)
+        return cls(**{k: getattr(chosen, k) for k in (*LIMIT_FIELDS, "co2_dosing_stop")})
 
     def __post_init__(self) -> None:
         check_settings(self)
@@ -118,9 +137,9 @@ class Economics:
         prices and the heat and CO2 sources the greenhouse installs.
     """
 
-    lettuce_price: float = setting(0.0054, "price of fresh lettuce", unit="EUR/g", low=0,
+    lettuce_price: float = setting(_DEFAULT.lettuce_price, "price of fresh lettuce", unit="EUR/g", low=0,
                                    high=1)
-    social_cost_co2: float = setting(DEFAULT_SOCIAL_COST, "social cost of CO2", unit="EUR/gCO2eq",
+    social_cost_co2: float = setting(_DEFAULT.social_cost_co2, "social cost of CO2", unit="EUR/gCO2eq",
                                      low=0, high=1)
     co2_in_objective: bool = setting(True, "social cost of CO2 in the objective",
                                      label="CO2 cost in the objective")
@@ -134,6 +153,13 @@ class Economics:
     preset: str = setting(DEFAULT_PRESET, "economics preset: paper (the reference's prices, "
                           "electric heat and CO2) or market (wholesale lettuce, gas boiler, "
                           "bought CO2; docs/kpis.md)", choices=PRESET_NAMES, label="Economics")
+
+    @classmethod
+    def of_preset(cls, name: str) -> Economics:
+        """The economics of the preset ``name``: its prices (the rest at their defaults)."""
+        chosen = preset(name)
+        return cls(lettuce_price=chosen.lettuce_price, social_cost_co2=chosen.social_cost_co2,
+                   preset=name)
 
     def __post_init__(self) -> None:
         check_settings(self)

@@ -41,6 +41,10 @@ class EconomicsPreset:
         Whether dosing stops at the CO2 limit as a hard bound.
     co2_max
         The CO2 limit, where dosing stops with ``co2_dosing_stop``. [ppm]
+    co2_vent_max
+        The ventilation above which dosing is cut back with ``co2_dosing_stop``, to 1 % at full
+        ventilation: a climate computer's CO2 set point that falls as the vents open.
+        [% of the fan]
     rh_max, price_rh_high
         The humidity limit [%] and the price of RH above it [EUR per %RH·h]: the disease risk
         (docs/kpis.md, "Economics presets").
@@ -58,6 +62,7 @@ class EconomicsPreset:
     co2_source: str
     co2_dosing_stop: bool
     co2_max: float = 1200.0
+    co2_vent_max: float = 100.0
     rh_max: float = 90.0
     price_rh_high: float = 0.05
     t_air_min: float = 10.0
@@ -69,7 +74,7 @@ class EconomicsPreset:
 SOCIAL_COST_SOURCE = ("the reference platform's default, after Bilal and Känzig 2024, "
                       "NBER Working Paper 32450: USD 1,065 per t")
 
-#: The presets, by name; the first is the default.
+#: The presets, by name.
 PRESETS: dict[str, EconomicsPreset] = {
     "paper": EconomicsPreset(
         "paper", 0.0054, "the reference platform's 5.4 EUR/kg (Wadinger et al., ECC 2025, Table I)",
@@ -84,15 +89,23 @@ PRESETS: dict[str, EconomicsPreset] = {
         "for 2025 emissions at a 0 % pure rate of time preference (GIVE model, Rennert et al. "
         "2022; 345 EUR/t at 1 %)",
         "boiler", "pure", True,
-        # dosing to 1000 ppm by day and venting from 87 % RH, a Dutch house's set points;
-        # humidity priced 20x and cold 10x the paper's, above what venting and the boiler's
-        # heat cost, so that the MPC acts on them (docs/kpis.md, "Economics presets")
-        co2_max=1000.0, rh_max=87.0, price_rh_high=1.0, t_air_min=10.0, price_air_low=5.0),
+        # dosing to 1000 ppm by day, cut back as the fan vents beyond 30 %, venting from 87 %
+        # RH: a Dutch house's set points; humidity priced 20x and cold 10x the paper's, above
+        # what venting and the boiler's heat cost, so that the MPC acts on them (docs/kpis.md,
+        # "Economics presets")
+        co2_max=1000.0, co2_vent_max=30.0, rh_max=87.0, price_rh_high=1.0, t_air_min=10.0,
+        price_air_low=5.0),
 }
 #: The scenario settings of :class:`ghmpc.control.base.Limits` a preset sets.
-LIMIT_FIELDS: tuple[str, ...] = ("co2_max", "rh_max", "price_rh_high", "t_air_min", "price_air_low")
+LIMIT_FIELDS: tuple[str, ...] = ("co2_max", "co2_vent_max", "rh_max", "price_rh_high", "t_air_min",
+                                 "price_air_low")
 PRESET_NAMES: tuple[str, ...] = tuple(PRESETS)
-DEFAULT_PRESET = PRESET_NAMES[0]
+#: The preset of a scenario that names none: the market's, everywhere but ``ghmpc reproduce``
+#: (which pins the paper's, :func:`ghmpc.experiments.table.table_base`).
+DEFAULT_PRESET = "market"
+#: The preset of a ``scenario.json`` written before the presets existed: it records every
+#: setting of its time but not ``economics``, and its prices were the paper's.
+LEGACY_PRESET = "paper"
 #: ``heat_source`` that stands for the preset's own.
 PRESET_HEAT_SOURCE = "auto"
 
@@ -114,6 +127,6 @@ def social_cost_note(preset_name: str, social_cost_co2: float) -> str:
     return f"{rate:,.0f} EUR/t CO2e ({source})"
 
 
-__all__ = ["DEFAULT_PRESET", "LIMIT_FIELDS", "PRESETS", "PRESET_HEAT_SOURCE", "PRESET_NAMES", "SOCIAL_COST_SOURCE",
+__all__ = ["DEFAULT_PRESET", "LEGACY_PRESET", "LIMIT_FIELDS", "PRESETS", "PRESET_HEAT_SOURCE", "PRESET_NAMES", "SOCIAL_COST_SOURCE",
            "EconomicsPreset",
            "preset", "social_cost_note"]

@@ -84,7 +84,7 @@ def simulate_steps(variant: str, *, days: float = 1.0, dt: float = 120.0,
         raise ParameterError("days", days, "a value in (0, 366] days")
     scenario = RunSettings(controller="none", variant=variant, days=days, dt=dt, start=start,
                            weather_file=weather_file, place=place, offline=offline,
-                           seed_weight=seed_weight)
+                           seed_weight=seed_weight, economics="paper")  # its actuators
     model = build_model(scenario)
     n = scenario.n_steps
     weather = scenario_weather(scenario, model, n_points=n)

@@ -52,15 +52,13 @@ def _replace_atomically(path: Path, write: Any) -> None:
 
 def _write_outputs(run: ScenarioRun, out: Path, plot: bool) -> None:
     from ghmpc.control.report import kpi_table, limits_table, to_markdown
-    from ghmpc.sim.simulator import TRAJECTORY_COLUMNS
+    from ghmpc.sim.simulator import contract_frame
 
     out.mkdir(parents=True, exist_ok=True)
     frame = run.result.frame
-    # the contract's columns a model of other actuators lacks (u_heater beside a boiler) are left out
-    cols = ([c for c in TRAJECTORY_COLUMNS if c in frame.columns]
-            + [c for c in frame.columns if c not in TRAJECTORY_COLUMNS])
+    written = contract_frame(frame, run.model.actuators.specs)
     _replace_atomically(out / "trajectory.parquet",
-                        lambda p: frame[cols].to_parquet(p, index=False))
+                        lambda p: written.to_parquet(p, index=False))
     payload = {**run.kpis, "sources": run.sources, "settings": run.settings.to_dict()}
     text = json.dumps(payload, indent=2, default=json_default)
     _replace_atomically(out / "kpis.json", lambda p: p.write_text(text))

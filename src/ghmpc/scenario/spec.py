@@ -13,9 +13,10 @@ them (:func:`flat_meta`). The controllers are those of :mod:`ghmpc.control.regis
 
 **Flat form.** Every setting also has one flat name, the same in ``scenario.json``, on the
 command line of ``ghmpc run`` (``--co2-max``) and in sweep/TOML files (:data:`FLAT`). The flat
-dict of the defaults has exactly the keys ``scenario.json`` files have had since issue 15, so
-old files load and keep their sweep ids; settings added later (:data:`LATE_KEYS`) are written
-only when they differ from their default.
+dict holds every key ``scenario.json`` files have had since issue 15 and ``economics``, the
+preset; settings added later (:data:`LATE_KEYS`) are written only when they differ from their
+default. A file of the complete older form without ``economics`` (:data:`RECORD_KEYS`) was
+scored with the paper's prices and loads with them.
 
 **TOML form.** One table per section, keyed by the flat names (docs/architecture.md)::
 
@@ -45,7 +46,7 @@ import pandas as pd
 from ghmpc.control import registry
 from ghmpc.control.base import Economics, Limits
 from ghmpc.control.forecast import FORECAST_KINDS
-from ghmpc.control.presets import LIMIT_FIELDS, PRESET_HEAT_SOURCE, preset
+from ghmpc.control.presets import LEGACY_PRESET, LIMIT_FIELDS, PRESET_HEAT_SOURCE, preset
 from ghmpc.data import dates
 from ghmpc.data.bleiswijk import BLEISWIJK_WINDOW, in_bleiswijk_window
 from ghmpc.data.location import Location
@@ -331,12 +332,17 @@ FLAT: dict[str, tuple[str, str]] = {
     "weather_dataset": ("data", "weather_dataset"),
     "controller_options": ("control", "controller_options"),
     "economics": ("economics", "preset"), "heat_source": ("plant", "heat_source"),
-    "co2_dosing_stop": ("limits", "co2_dosing_stop"),
+    "co2_dosing_stop": ("limits", "co2_dosing_stop"), "co2_vent_max": ("limits", "co2_vent_max"),
 }
 #: Flat keys a ``scenario.json`` holds only when they differ from their default (settings
 #: added after the file format was fixed, so that older files keep their sweep ids).
 LATE_KEYS: tuple[str, ...] = ("cpu_power", "default_price", "weather_dataset",
-                             "controller_options", "economics", "heat_source", "co2_dosing_stop")
+                             "controller_options", "heat_source", "co2_dosing_stop",
+                             "co2_vent_max")
+#: The keys every ``scenario.json`` written before the economics presets holds; such a file,
+#: without ``economics``, was scored with :data:`~ghmpc.control.presets.LEGACY_PRESET`'s
+#: prices, and loads with them (``economics`` is always written now).
+RECORD_KEYS: frozenset[str] = frozenset(FLAT) - set(LATE_KEYS) - {"economics"}
 #: Flat keys whose default follows the economics preset (:mod:`ghmpc.control.presets`): a
 #: scenario that names a preset and not these gets the preset's values.
 PRESET_KEYS: tuple[str, ...] = ("lettuce_price", "social_cost_co2", "co2_dosing_stop",
@@ -546,7 +552,10 @@ class Scenario:
         the key."""
         if not isinstance(data, Mapping):
             raise ParameterError("scenario", type(data).__name__, "an object of settings")
-        return cls.of(None, **check_flat(data))
+        flat = check_flat(data)
+        if "economics" not in flat and RECORD_KEYS <= flat.keys():
+            flat["economics"] = LEGACY_PRESET
+        return cls.of(None, **flat)
 
     # ------------------------------------------------------------------ files
     def to_toml(self) -> str:
@@ -705,7 +714,7 @@ def build_geometry(s: Scenario) -> Geometry:
 
 __all__ = [
     "ACTUATOR_SCALE_RANGE", "CALM_WIND_FLOOR", "ControlSpec", "DEFAULT_START", "DataSpec", "FLAT",
-    "FLAT_FIELDS", "FORECAST_CHOICES", "FlatField", "GreenhouseSpec", "LATE_KEYS", "ModelSpec", "Period", "PlantSpec",
+    "FLAT_FIELDS", "FORECAST_CHOICES", "FlatField", "GreenhouseSpec", "LATE_KEYS", "ModelSpec", "Period", "PlantSpec", "RECORD_KEYS",
     "SECTIONS", "SHAPE_CHOICES", "SOLVERS", "SOLVER_CHOICES", "Scenario", "TRANSCRIPTIONS", "build_geometry", "check_flat",
     "WEATHER_DATASET_CHOICES", "flat_meta", "flatten_tables", "parse_start", "run_key", "same_settings",
 ]

@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from ghmpc.errors import ParameterError, SolverError, check_range
+from ghmpc.model.actuators import ACTUATOR_SPECS
 from ghmpc.model.climate import DISTURBANCES, STATES, T_K
 from ghmpc.model.climate import relative_humidity as _relative_humidity
 from ghmpc.model.integrators import rk4_step
@@ -62,6 +63,24 @@ TRAJECTORY_COLUMNS: tuple[str, ...] = (
     "vapour_density", "co2_density", "co2_ppm", "rh", "x_sdw", "x_nsdw",
     *(f"u_{name}" for name in INPUTS),
 )
+
+
+def contract_frame(frame: Any, specs: Any) -> Any:
+    """A trajectory table as the files hold it: :data:`TRAJECTORY_COLUMNS` first, then the rest.
+
+    The files' input columns name roles: ``u_heater`` is the signal of whatever heats (a
+    boiler's as well, which also has its own ``u_boiler``), ``u_co2`` that of whatever supplies
+    CO2, so that a file of any installed actuators has the columns its format promises.
+    ``specs`` are the model's actuator specs, in input order."""
+    out = frame.copy()
+    for role in ACTUATOR_SPECS:
+        column = f"u_{role.name}"
+        if column not in out.columns:
+            same = next(s for s in specs if s.delivers == role.delivers)
+            out[column] = out[f"u_{same.name}"]
+    return out[list(TRAJECTORY_COLUMNS) + [c for c in out.columns if c not in TRAJECTORY_COLUMNS]]
+
+
 #: The trajectory table's column of each state (°C for the temperatures, the rest as is).
 STATE_COLUMNS: tuple[str, ...] = tuple(
     {"c_w": "vapour_density", "c_co2": "co2_density"}.get(name, name) for name in STATES)
@@ -294,6 +313,7 @@ def trajectory_frame(
 
 
 __all__ = [
+    "contract_frame",
     "PlantSimulator", "REFERENCE_CVODES", "STATE_COLUMNS", "TRAJECTORY_COLUMNS",
     "frame_states", "rk4_step_function", "relative_humidity", "spin_up", "trajectory_frame",
     "trajectory_intervals",

@@ -230,10 +230,11 @@ def economic_ocp(model: GreenhouseModel, settings: MPCSettings, economics: Econo
         eq += [False] * n_s
     dosing = m.actuators.delivering("carbon_dioxide") if limits.co2_dosing_stop else ()
     if dosing:  # dosing stops above co2_max: a bound the optimiser cannot outbid
-        g.append(ca.vertcat(*(vk[j] for j in dosing)) - co2_dosing_allowed(m, x_phys, limits))
-        lbg += [-ca.inf] * len(dosing)
-        ubg += [0.0] * len(dosing)
-        eq += [False] * len(dosing)
+        rows = [vk[j] - a for j in dosing for a in co2_dosing_allowed(m, x_phys, limits, 100 * vk)]
+        g.append(ca.vertcat(*rows))
+        lbg += [-ca.inf] * len(rows)
+        ubg += [0.0] * len(rows)
+        eq += [False] * len(rows)
     if st.rate_limit is not None:
         g.append(vk - zk[N_X:])
         lim = st.rate_limit / 100.0
@@ -288,18 +289,43 @@ def economic_ocp(model: GreenhouseModel, settings: MPCSettings, economics: Econo
 #: Width of the smooth step that stops CO2 dosing at ``co2_max``: dosing is allowed in full
 #: 50 ppm below the limit (99.3 %), half at the limit, 5 % at 30 ppm above it. [ppm]
 CO2_STOP_WIDTH_PPM = 10.0
+#: Dosing the vent stop leaves at full ventilation (fraction of full dosing): between the
+#: bounds 0 <= u <= 0 an interior-point solver's start took twice its iterations.
+CO2_VENT_STOP_FLOOR = 0.01
+#: Width of the smooth corner where the vent stop begins (softplus). [fraction of the fan]
+CO2_VENT_STOP_CORNER = 0.05
 
 
-def co2_dosing_allowed(model: GreenhouseModel, x: Any, limits: Limits) -> Any:
-    """Largest CO2 dosing signal allowed at state ``x`` (physical), as a fraction of full
-    dosing: a smooth step from 1 below ``co2_max`` to 0 above it (width
-    :data:`CO2_STOP_WIDTH_PPM`), so that a derivative-based solver sees no kink.
+def _smooth_stop(value: Any, limit: float, width: float) -> Any:
+    """A logistic step from 1 below ``limit`` to 0 above it. 1/(1 + e^z) is written as
+    (1 - tanh(z/2))/2: the same function, whose derivative stays finite where e^z overflows
+    (an iterate thousands of ppm above the limit made the exponential form's Jacobian
+    inf/inf = NaN)."""
+    return 0.5 * (1.0 - ca.tanh((value - limit) / (2.0 * width)))
 
-    The logistic 1/(1 + e^z) is written as (1 - tanh(z/2))/2: the same function, whose
-    derivative stays finite where e^z overflows (an iterate thousands of ppm above the limit
-    made the exponential form's Jacobian inf/inf = NaN)."""
+
+def co2_dosing_allowed(model: GreenhouseModel, x: Any, limits: Limits,
+                       u: Any = None) -> list[Any]:
+    """The bounds on the CO2 dosing signal, as fractions of full dosing, at state ``x``
+    (physical) and inputs ``u`` [%]: a smooth step from 1 below ``co2_max`` to 0 above it
+    (width :data:`CO2_STOP_WIDTH_PPM`) and, with ``u`` and ``co2_vent_max`` below 100 %, one
+    per ventilating actuator that falls linearly from 1 at ``co2_vent_max`` to
+    :data:`CO2_VENT_STOP_FLOOR` at full ventilation, its corner smoothed by a softplus
+    (:data:`CO2_VENT_STOP_CORNER`).
+
+    Each is smooth, so that a derivative-based solver sees no kink; the vent bound is concave
+    in the fan's signal, so the set it leaves the two inputs is convex (a logistic step in the
+    fan left the structured SQP stalling on a quarter of the steps of 15 days and 1.2 % of
+    them unconverged, against 0.45 % with this form); and the bounds are separate rather than
+    one product, whose saddle IPOPT's start did not get across."""
     ppm = model.outputs(x=x, u=ca.DM.zeros(model.n_u))["co2_ppm"]
-    return 0.5 * (1.0 - ca.tanh((ppm - limits.co2_max) / (2.0 * CO2_STOP_WIDTH_PPM)))
+    bounds = [_smooth_stop(ppm, limits.co2_max, CO2_STOP_WIDTH_PPM)]
+    if u is not None and limits.co2_vent_max < 100.0:
+        start, w = limits.co2_vent_max / 100.0, CO2_VENT_STOP_CORNER
+        for j in model.actuators.delivering("air_flow"):
+            over = w * ca.log1p(ca.exp((u[j] / 100.0 - start) / w))  # ≈ max(0, fan - start)
+            bounds.append(1.0 - (1.0 - CO2_VENT_STOP_FLOOR) * over / (1.0 - start))
+    return bounds
 
 
 def _bounds(model: GreenhouseModel, lay: Layout, u_min: tuple[float, ...],
