@@ -493,6 +493,7 @@ def scenario_widgets(s: RunSettings, weather_folder: Path | None = None
         "co2_max": float(s.co2_max), "t_air_min": float(s.t_air_min),
         "t_air_max": float(s.t_air_max), "rh_max": float(s.rh_max),
         "limit_cost": bool(s.limit_cost), "co2_dosing_stop": bool(s.co2_dosing_stop),
+        "co2_vent_max": float(s.co2_vent_max),
         "economics": s.economics.preset, "heat_source": s.heat_source,
         "forecast": s.forecast, "forecast_seed": int(s.forecast_seed),
         "weather_dataset": s.weather_dataset,

@@ -69,7 +69,7 @@ FIELD_WIDGETS = ("shape", "length", "width", "wall_height", "roof_tilt", "azimut
                  "forecast_seed", "weather_dataset", "controller", "co2_cost", "co2_max",
                  "t_air_min", "t_air_max", "rh_max", "horizon", "limit_cost",
                  *(f"price_{k}" for k in LIMIT_KEYS), "dt", "days", "solver", "variant",
-                 "seed_weight", "economics", "heat_source", "co2_dosing_stop")
+                 "seed_weight", "economics", "heat_source", "co2_dosing_stop", "co2_vent_max")
 #: The app's own unit of a setting shown scaled: widget key -> (flat key, factor).
 SCALED_WIDGETS = {"social_cost_eur_t": ("social_cost_co2", 1e6),  # EUR/g -> EUR/t
                   "lettuce_price_eur_kg": ("lettuce_price", 1e3)}  # EUR/g -> EUR/kg
@@ -414,7 +414,7 @@ def settings_from_state() -> RunSettings:
         rh_max=float(ss.rh_max), limit_cost=bool(ss.limit_cost),
         **{f"price_{k}": float(ss[f"price_{k}"]) for k in LIMIT_KEYS},
         economics=ss.economics, heat_source=ss.heat_source,
-        co2_dosing_stop=bool(ss.co2_dosing_stop),
+        co2_dosing_stop=bool(ss.co2_dosing_stop), co2_vent_max=float(ss.co2_vent_max),
         # the NMPC's derivatives compiled when a C compiler exists (about 2x faster solves)
         jit=_have_compiler(),
         # settings of a loaded scenario that no widget shows (corrections, ...)
@@ -803,9 +803,15 @@ def layer_control() -> RunSettings | None:
         col.number_input(label_of(price), key=price, step=price_step, **bounds_of(price))
     st.toggle(label_of("limit_cost"), key="limit_cost", disabled=no_solver,
               help="Off: the MPC ignores the limits (the KPIs still charge them).")
-    st.toggle(label_of("co2_dosing_stop"), key="co2_dosing_stop", disabled=no_solver,
+    d1, d2 = st.columns([3, 2])
+    d1.toggle(label_of("co2_dosing_stop"), key="co2_dosing_stop", disabled=no_solver,
               help="On: the MPC stops dosing CO2 at the CO2 limit, a bound rather than a "
                    "price (the rule controller doses only below its own set point).")
+    d2.number_input(label_of("co2_vent_max"), key="co2_vent_max", step=5.0,
+                    disabled=no_solver or not ss.co2_dosing_stop, **bounds_of("co2_vent_max"),
+                    help="With the dosing stop: above this fan signal the MPC's dosing is cut "
+                         "back, to 1 % at full ventilation (CO2 dosed into vented air leaves "
+                         "with it); 100 turns it off.")
     with st.expander("More"):
         st.number_input(label_of("seed_weight"), key="seed_weight", step=10.0,
                         **bounds_of("seed_weight"))
