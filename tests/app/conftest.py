@@ -58,7 +58,9 @@ def at() -> Any:
 
     from ..waiting import HUNG_S
 
-    st.cache_data.clear()  # the preview and geocoding caches are process-wide
+    # the page's caches (geocoding; the preview, figures and tables) are process-wide
+    st.cache_data.clear()
+    st.cache_resource.clear()
     app = AppTest.from_file(str(MAIN), default_timeout=HUNG_S)
     app.run()
     assert not app.exception, [e.value for e in app.exception]
@@ -66,10 +68,10 @@ def at() -> Any:
 
 
 @pytest.fixture(scope="module")
-def app_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+def served_app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, Path]]:
     """``ghmpc app`` of this checkout (``src`` first on its PYTHONPATH) on a free port of
-    127.0.0.1, one per test module; yields its URL, stops it afterwards. Its data folder is
-    ``<tmp>/app-data`` (``GHMPC_APP_DIR``)."""
+    127.0.0.1, one per test module; yields its URL and its data folder (``GHMPC_APP_DIR``,
+    ``<tmp>/app-data``), stops it afterwards."""
     tmp_path = tmp_path_factory.mktemp("app-server")
     env = {**os.environ, "HOME": str(tmp_path), "STREAMLIT_BROWSER_GATHER_USAGE_STATS": "false",
            "GHMPC_APP_DIR": str(tmp_path / "app-data"), "GHMPC_APP_POOL": "dask",
@@ -77,4 +79,10 @@ def app_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
            "PYTHONPATH": os.pathsep.join([str(SRC), *filter(None, [os.environ.get("PYTHONPATH")])])}
     with (tmp_path / "app.log").open("wb") as log, \
             serve_app(env, tmp_path, log, stop_timeout=15) as app:
-        yield app.url
+        yield app.url, tmp_path / "app-data"
+
+
+@pytest.fixture(scope="module")
+def app_server(served_app: tuple[str, Path]) -> str:
+    """The URL of :func:`served_app`."""
+    return served_app[0]

@@ -5,6 +5,8 @@ session. Only 127.0.0.1 is reachable (pytest-socket ``allow_hosts``; an ``enable
 marker would lift every restriction, so it is not used). Screenshots go to
 ``tests/app/artifacts/``.
 
+* a run finished with the Results tab open is drawn there once its folder is complete on
+  disk, without a reload (issue 34, item 2);
 * a 30 x 12 m house and a short economic MPC (0.1 day at 300 s, horizon 6): the phases before
   the first step, the KPI table, the four downloads one after the other (each parsed), a
   reload that lists the run again, and deleting it;
@@ -22,13 +24,14 @@ from __future__ import annotations
 import io
 import json
 import re
+from urllib.parse import parse_qs, urlparse
 
 import pandas as pd
 import pytest
 
 from ghmpc.app.server import CHROMIUM, CHROMIUM_ARGS
 
-from ..waiting import HUNG_MS
+from ..waiting import HUNG_MS, wait_for
 from .conftest import ARTIFACTS
 
 pytestmark = [
@@ -116,6 +119,29 @@ def _short_run(page, sync_api, controller: str = "rule") -> None:
     page.get_by_role("button", name="▶ Run").click()
     sync_api.expect(page.get_by_text("finished in", exact=False)).to_be_visible(
         timeout=RUN_TIMEOUT_MS)
+
+
+def test_a_finished_run_is_drawn_without_a_reload(page, sync_api, served_app):
+    """The page polls its running job (a fragment) and, when the job ends, runs once with its
+    results: waited for is the run's folder complete on disk, then its results on the open
+    Results tab of the same page."""
+    expect = sync_api.expect
+    _, data = served_app
+    page.get_by_role("tab", name="4 · Control & run").click()
+    _select(page, "Controller", "rule")
+    _number(page, "Run length [days] (at most 15)", 0.05)
+    _number(page, "Sampling time [s]", 300)
+    page.get_by_role("button", name="▶ Run").click()
+    page.get_by_role("tab", name="Results").click()
+    panel = page.get_by_role("tabpanel", name="Results")
+    runs = data / "sessions" / parse_qs(urlparse(page.url).query)["session"][0] / "runs"
+    wait_for(lambda: any(runs.glob("*/app_run.json")), "the run's folder on disk", poll_s=0.1)
+    expect(panel.get_by_role("heading", name=re.compile(r"#\d+ rule"))).to_be_visible(
+        timeout=HUNG_MS)
+    expect(panel.locator("[data-testid='stTable']").filter(
+        has_text="Net (total + limit cost)").first).to_be_visible(timeout=HUNG_MS)
+    expect(panel.locator("[data-testid='stPlotlyChart'] .main-svg").first).to_be_visible(
+        timeout=HUNG_MS)
 
 
 def test_greenhouse_to_kpis_downloads_and_reload(page, sync_api):

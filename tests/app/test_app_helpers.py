@@ -110,6 +110,42 @@ def test_location_preview_offline():
     assert "offline default" in text and "offline mode requested" in text
 
 
+def test_the_preview_cache_leaves_out_only_settings_the_preview_does_not_use():
+    """Layer 2's preview is cached by the settings less the control layer's
+    (``main.PREVIEW_IGNORES``): a change of every one of those keeps the key, and the preview
+    made from the changed settings is the same."""
+    from ghmpc.app import main
+
+    base = dict(days=0.25, dt=600, offline=True, economics="market")  # a gas price too
+    a = RunSettings(**base)
+    now = a.to_dict()
+    changed: dict[str, object] = dict(
+        controller="rule", horizon=now["horizon"] + 5, solver="ipopt",
+        transcription="multiple_shooting", jit=True, forecast="noisy", forecast_seed=3,
+        seed_weight=now["seed_weight"] + 20.0, t_air_min=now["t_air_min"] + 1.0,
+        t_air_max=now["t_air_max"] - 1.0, rh_max=now["rh_max"] - 2.0,
+        co2_max=now["co2_max"] - 100.0,
+        **{k: not now[k] for k in ("co2_cost", "limit_cost", "co2_dosing_stop")},
+        **{k: now[k] * 1.5 for k in ("lettuce_price", "social_cost_co2", "price_air_low",
+                                     "price_air_high", "price_co2_high", "price_rh_high")})
+    assert set(changed) == set(main.PREVIEW_IGNORES)
+    b = RunSettings(**base, **changed)
+    assert all(now.get(k) != b.to_dict().get(k) for k in changed)
+    assert main.preview_key(a) == main.preview_key(b)
+    one, other = (layers.location_preview(s, layers.build_app_model(s, layers.ActuatorChoice()))
+                  for s in (a, b))
+    pd.testing.assert_frame_equal(one.weather.weather, other.weather.weather)
+    pd.testing.assert_frame_equal(one.direct, other.direct)
+    pd.testing.assert_frame_equal(one.diffuse, other.diffuse)
+    np.testing.assert_array_equal(one.price, other.price)
+    np.testing.assert_array_equal(one.carbon_intensity, other.carbon_intensity)
+    assert one.signals.keys() == other.signals.keys()
+    for name in one.signals:
+        np.testing.assert_array_equal(one.signals[name], other.signals[name])
+    # what the preview does use changes the key
+    assert main.preview_key(RunSettings(**{**base, "length": 30.0})) != main.preview_key(a)
+
+
 def test_location_preview_of_the_bleiswijk_weather(tmp_path):
     s = RunSettings(days=0.5, dt=300, offline=True, weather_dataset="bleiswijk")
     prev = layers.location_preview(s, build_model(s))
@@ -406,6 +442,14 @@ def test_house_figure_closed_outline_and_compass(shape):
     # the front end faces the azimuth: its marker lies in that direction from the centre
     front = next(tr for tr in fig.data if tr.type == "scatter3d" and list(tr.text or []) == ["front"])
     assert math.degrees(math.atan2(front.x[0], front.y[0])) % 360 == pytest.approx(30.0)
+
+
+def test_charts_draw_times_as_utc_datetimes_without_a_zone():
+    times = pd.date_range("2024-10-11", periods=3, freq="h", tz="Europe/Amsterdam")
+    drawn = charts.plot_times(times)
+    assert drawn.dtype.kind == "M"  # an array plotly copies and encodes at once
+    assert list(pd.DatetimeIndex(drawn)) == list(times.tz_convert("UTC").tz_localize(None))
+    assert list(pd.DatetimeIndex(charts.plot_times(drawn))) == list(pd.DatetimeIndex(drawn))
 
 
 def test_energy_series_matches_kpis():

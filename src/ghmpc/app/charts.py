@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -30,6 +31,16 @@ LEGEND_MARGIN = 90
 
 
 # ---------------------------------------------------------------------------- the house
+
+def plot_times(times: Any) -> np.ndarray:
+    """Times as plotly draws them fastest: UTC ``datetime64`` without a zone (a zone-aware
+    series is a list of objects to plotly, copied and encoded one by one on every page run;
+    the axis shows the same UTC times)."""
+    index = pd.DatetimeIndex(times)
+    if index.tz is not None:
+        index = index.tz_convert("UTC").tz_localize(None)
+    return index.to_numpy()
+
 def cross_section(geo: Geometry, n_facets: int = 8) -> list[tuple[float, float]]:
     """Outline of the house across its length as (t, z) points [m], counter-clockwise from
     the floor's right corner; t runs towards the right side wall (``azimuth + 90°``)."""
@@ -138,7 +149,7 @@ def weather_figure(weather: pd.DataFrame) -> go.Figure:
     fig = make_subplots(rows=3, cols=1, shared_xaxes=True, vertical_spacing=0.06,
                         specs=[[{"secondary_y": True}], [{}], [{}]],
                         subplot_titles=("temperature and humidity", "wind", "sunlight"))
-    t = weather.index
+    t = plot_times(weather.index)
     fig.add_trace(go.Scatter(x=t, y=weather["temp_air"], name="air temperature [°C]"), 1, 1)
     fig.add_trace(go.Scatter(x=t, y=weather["relative_humidity"], name="RH [%]",
                              line={"dash": "dot"}), 1, 1, secondary_y=True)
@@ -158,7 +169,7 @@ def irradiance_figure(direct: pd.DataFrame, diffuse: pd.DataFrame) -> go.Figure:
     """Total (direct + diffuse) plane-of-array irradiance per cover surface. [W/m²]"""
     fig = go.Figure()
     for name in direct.columns:
-        fig.add_trace(go.Scatter(x=direct.index, y=direct[name] + diffuse[name], name=name))
+        fig.add_trace(go.Scatter(x=plot_times(direct.index), y=direct[name] + diffuse[name], name=name))
     fig.update_layout(height=380, yaxis_title="W/m² on the surface",
                       title="sunlight on each surface (direct + diffuse)",
                       margin={"t": 40, "b": LEGEND_MARGIN}, legend=LEGEND)
@@ -170,8 +181,8 @@ def economics_figure(times: pd.DatetimeIndex, price: np.ndarray,
     """Electricity price [EUR/kWh] and grid carbon intensity [gCO2eq/kWh]."""
     fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.1,
                         subplot_titles=("electricity price", "grid carbon intensity"))
-    fig.add_trace(go.Scatter(x=times, y=price, name="price [EUR/kWh]", line={"shape": "hv"}), 1, 1)
-    fig.add_trace(go.Scatter(x=times, y=carbon_intensity, name="carbon intensity [g/kWh]",
+    fig.add_trace(go.Scatter(x=plot_times(times), y=price, name="price [EUR/kWh]", line={"shape": "hv"}), 1, 1)
+    fig.add_trace(go.Scatter(x=plot_times(times), y=carbon_intensity, name="carbon intensity [g/kWh]",
                              line={"shape": "hv", "color": "#6c757d"}), 2, 1)
     fig.update_yaxes(title_text="EUR/kWh", row=1, col=1)
     fig.update_yaxes(title_text="gCO2eq/kWh", row=2, col=1)
@@ -209,10 +220,10 @@ def fresh_weight(frame: pd.DataFrame, model: GreenhouseModel) -> pd.Series:
 def growth_figure(frame: pd.DataFrame, model: GreenhouseModel) -> go.Figure:
     """Structural and non-structural dry weight and the fresh weight. [g m⁻²]"""
     fig = make_subplots(rows=1, cols=2, subplot_titles=("dry weight", "fresh weight"))
-    fig.add_trace(go.Scatter(x=frame["time"], y=frame["x_sdw"], name="SDW (structural)"), 1, 1)
-    fig.add_trace(go.Scatter(x=frame["time"], y=frame["x_nsdw"], name="NSDW (non-structural)"),
+    fig.add_trace(go.Scatter(x=plot_times(frame["time"]), y=frame["x_sdw"], name="SDW (structural)"), 1, 1)
+    fig.add_trace(go.Scatter(x=plot_times(frame["time"]), y=frame["x_nsdw"], name="NSDW (non-structural)"),
                   1, 1)
-    fig.add_trace(go.Scatter(x=frame["time"], y=fresh_weight(frame, model),
+    fig.add_trace(go.Scatter(x=plot_times(frame["time"]), y=fresh_weight(frame, model),
                              name="fresh weight", line={"color": "#2a9d8f"}), 1, 2)
     fig.update_yaxes(title_text="g/m²")
     fig.update_layout(height=340, margin={"t": 40, "b": LEGEND_MARGIN}, legend=LEGEND)
@@ -223,7 +234,7 @@ def climate_figure(frame: pd.DataFrame, limits: Limits) -> go.Figure:
     """Temperatures, CO2 and RH with the soft limits as dashed lines."""
     fig = make_subplots(rows=3, cols=1, shared_xaxes=True, vertical_spacing=0.06,
                         subplot_titles=("temperatures", "CO2", "relative humidity"))
-    t = frame["time"]
+    t = plot_times(frame["time"])
     for col, label in (("t_air", "air"), ("t_veg", "canopy"), ("t_cover", "cover"),
                        ("d_t_out", "outside")):
         if col in frame:
@@ -246,7 +257,7 @@ def actuation_figure(frame: pd.DataFrame,
     """The input signal of each of the run's ``actuators``. [%]"""
     fig = go.Figure()
     for spec in actuators:
-        fig.add_trace(go.Scatter(x=frame["time"], y=frame[f"u_{spec.name}"], name=spec.label,
+        fig.add_trace(go.Scatter(x=plot_times(frame["time"]), y=frame[f"u_{spec.name}"], name=spec.label,
                                  line={"shape": "hv", "color": spec.colour}))
     fig.update_layout(height=340, yaxis_title="% of maximum", yaxis_range=[-3, 103],
                       title="actuation", margin={"t": 40, "b": LEGEND_MARGIN}, legend=LEGEND)
@@ -297,7 +308,7 @@ def energy_figure(frame: pd.DataFrame, model: GreenhouseModel, dt: float,
     # kWh only: a load drawn in kg (bought CO2) is never stacked onto energy
     specs = [spec for spec, unit in zip(model.actuators.specs, units, strict=True) if unit == "kWh"]
     for spec in specs:
-        fig.add_trace(go.Scatter(x=es["time"], y=es[f"energy_{spec.name}_kwh"], stackgroup="e",
+        fig.add_trace(go.Scatter(x=plot_times(es["time"]), y=es[f"energy_{spec.name}_kwh"], stackgroup="e",
                                  name=spec.label, line={"color": spec.colour}), 1, 1)
     loads = [*(spec.name for spec in specs), SOLVER_LOAD]
     labels = [*(spec.label for spec in specs), _SOLVER_LABEL]
@@ -318,15 +329,15 @@ def solver_figure(frame: pd.DataFrame) -> go.Figure:
     """Wall time and iterations of each decision."""
     fig = make_subplots(specs=[[{"secondary_y": True}]])
     rows = frame.iloc[:-1]
-    fig.add_trace(go.Scatter(x=rows["time"], y=rows["solve_time_s"], name="solve time [s]",
+    fig.add_trace(go.Scatter(x=plot_times(rows["time"]), y=rows["solve_time_s"], name="solve time [s]",
                              mode="lines"))
     if "iterations" in rows:
-        fig.add_trace(go.Scatter(x=rows["time"], y=rows["iterations"], name="iterations",
+        fig.add_trace(go.Scatter(x=plot_times(rows["time"]), y=rows["iterations"], name="iterations",
                                  mode="lines", line={"dash": "dot"}), secondary_y=True)
     if "fallback" in rows:
         fb = rows[rows["fallback"].fillna(False).astype(bool)]
         if len(fb):
-            fig.add_trace(go.Scatter(x=fb["time"], y=fb["solve_time_s"], mode="markers",
+            fig.add_trace(go.Scatter(x=plot_times(fb["time"]), y=fb["solve_time_s"], mode="markers",
                                      name="fallback", marker={"color": "red", "size": 9}))
     fig.update_yaxes(title_text="s")
     fig.update_yaxes(title_text="iterations", secondary_y=True)
@@ -340,7 +351,7 @@ def soft_limit_figure(steps: pd.DataFrame) -> go.Figure:
     fig = go.Figure()
     steps = thin(steps)
     for col in [c for c in steps.columns if ": excess" in c]:
-        fig.add_trace(go.Scatter(x=steps["time"], y=steps[col], name=col.replace(": excess", ""),
+        fig.add_trace(go.Scatter(x=plot_times(steps["time"]), y=steps[col], name=col.replace(": excess", ""),
                                  mode="lines"))
     fig.add_hline(y=0, line=_LIMIT_STYLE)
     fig.update_layout(height=320, yaxis_title="excess [price units: K, 100 ppm, %RH]", margin={"t": 30, "b": LEGEND_MARGIN},

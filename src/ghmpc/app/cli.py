@@ -22,6 +22,10 @@ DEFAULT_OPTIONS: dict[str, str] = {
     # an exception that escapes the page's own guards shows a generic message, never a
     # traceback with the server's paths (the traceback goes to the server's log)
     "--client.showErrorDetails": "none",
+    # no full garbage collection after every page run: in a server holding the model, dask and
+    # the cached figures it cost more than the page run itself (about 0.1 CPU-s per run; the
+    # 1-s polls of a running job's page are runs too); Python's own collector still runs
+    "--runner.postScriptGC": "false",
 }
 
 

@@ -29,7 +29,7 @@ from ghmpc.app.config import AppConfig, AppConfigError
 from ghmpc.app.config import load as load_config
 from ghmpc.app.text import plain, relative_to, run_name, scrub_paths
 from ghmpc.control import registry
-from ghmpc.control.base import LIMIT_KEYS, Limits
+from ghmpc.control.base import LIMIT_KEYS
 from ghmpc.control.ledger import CARRIERS
 from ghmpc.control.plausibility import outside_messages, plausibility_table
 from ghmpc.control.presets import PRESET_HEAT_SOURCE, PRESETS, preset, social_cost_note
@@ -358,6 +358,7 @@ def delete_run(label: str) -> None:
         ss.pop("run_view", None)
     ss.last_outcome = ("info", f"Run {label!r} was deleted (its folder "
                        f"{shown_path(rec.folder)} too).", None)
+    ss.runs_changed = True  # the sidebar and the Run button count the runs: the whole page
 
 
 def delete_all_runs() -> None:
@@ -429,11 +430,115 @@ def _have_compiler() -> bool:
 
 
 # ---------------------------------------------------------------------------- cached work
-@st.cache_data(max_entries=32, show_spinner=False)
-def cached_preview(settings_json: str) -> layers.LocationPreview:
-    s = RunSettings.from_dict(json.loads(settings_json))
+# What a page run draws is computed once per process for its inputs and kept (st.cache_resource:
+# the objects are shared, never copied, and no page changes them), so that a page run that
+# changes one widget recomputes only what that widget touches.
+#: Settings the location preview (layer 2) does not depend on: a change of one draws layer 2
+#: from the cache (tests/app/test_app_helpers.py checks that the preview stays the same).
+PREVIEW_IGNORES = ("controller", "horizon", "co2_cost", "solver", "transcription", "jit",
+                   "seed_weight", "lettuce_price", "social_cost_co2", "co2_max", "t_air_min",
+                   "t_air_max", "rh_max", "limit_cost", *(f"price_{k}" for k in LIMIT_KEYS),
+                   "forecast", "forecast_seed", "co2_dosing_stop")
+#: Finished runs whose figures and tables the server process keeps, over all sessions.
+RUN_VIEWS = 16
+
+
+def preview_key(s: RunSettings) -> str:
+    """The settings the location preview depends on, as the key of its cache."""
+    values = {k: v for k, v in s.to_dict().items() if k not in PREVIEW_IGNORES}
+    return json.dumps(values, sort_keys=True)
+
+
+@st.cache_resource(max_entries=32, show_spinner=False)
+def cached_preview(key: str) -> layers.LocationPreview:
+    """The location preview of the settings :func:`preview_key` made ``key`` of."""
+    s = RunSettings.from_dict(json.loads(key))
     model = layers.build_app_model(s, layers.ActuatorChoice())
     return layers.location_preview(s, model)
+
+
+@st.cache_resource(max_entries=32, show_spinner=False)
+def preview_figures(key: str) -> dict[str, Any]:
+    """Layer 2's charts of :func:`cached_preview`'s preview."""
+    preview = cached_preview(key)
+    return {"weather": charts.weather_figure(preview.weather.weather),
+            "poa": charts.irradiance_figure(preview.direct, preview.diffuse),
+            "econ": charts.economics_figure(preview.times, preview.price,
+                                            preview.carbon_intensity)}
+
+
+@st.cache_resource(max_entries=32, show_spinner=False)
+def structure_view(shape: str, length: float, width: float, wall_height: float, roof_tilt: float,
+                   azimuth: float, variant: str
+                   ) -> tuple[Geometry, dict[str, float], Any, pd.DataFrame]:
+    """Layer 1's greenhouse (:func:`ghmpc.app.layers.build_geometry`; its errors are raised,
+    not kept), its derived quantities, 3-D view and surfaces."""
+    geo = layers.build_geometry(shape, length, width, wall_height, roof_tilt, azimuth, variant)
+    return (geo, layers.derived_quantities(geo), charts.house_figure(geo),
+            layers.surfaces_table(geo))
+
+
+@dataclasses.dataclass(frozen=True)
+class RunView:
+    """What the Results tab draws of one finished run, computed once from its files."""
+
+    drawn_rows: int
+    rows: int
+    figures: dict[str, Any]
+    kpis: pd.DataFrame
+    physical: pd.DataFrame
+    solver: pd.DataFrame
+    plausibility: pd.DataFrame | None
+    explanation: str
+    shadow: pd.DataFrame | None  # the steps with a binding limit
+    shadow_steps: int
+    limit_summary: pd.DataFrame
+    steps: pd.DataFrame  # per step, every limit's state and excess
+    active_steps: pd.DataFrame  # the steps where a limit is violated or just met
+
+
+@st.cache_resource(max_entries=RUN_VIEWS, show_spinner=False)
+def run_view(folder: str, stamp: float, _rec: RunRecord) -> RunView:
+    """The figures and tables of the run in ``folder`` (its trajectory written at ``stamp``):
+    made on the first page run that shows it, then kept."""
+    rec = _rec
+    s, k, frame = rec.settings, rec.kpis, rec.frame
+    drawn, model, limits = charts.thin(frame), rec.model, s.limits
+    figures = {"growth": charts.growth_figure(drawn, model),
+               "climate": charts.climate_figure(drawn, limits),
+               "act": charts.actuation_figure(drawn, model.actuators.specs),
+               "energy": charts.energy_figure(frame, model, s.dt, k["physical"])}
+    if registry.get(s.controller).has_solver:
+        figures["solver"] = charts.solver_figure(drawn)
+    shadow = explain.shadow_prices(frame, s.dt)
+    binding = None
+    if shadow is not None:
+        values = [c for c in shadow.columns if c != "time"]
+        binding = shadow[(shadow[values] > 0).any(axis=1)]
+    steps = explain.soft_limit_steps(frame, limits)
+    figures["limits"] = charts.soft_limit_figure(steps)
+    state_cols = [c for c in steps.columns if c.endswith(": state")]
+    section = k.get("plausibility")
+    return RunView(
+        drawn_rows=len(drawn), rows=len(frame), figures=figures, kpis=kpi_table(k),
+        physical=pd.DataFrame({"value": [float(k[sec][key]) for sec, key, _ in PHYSICAL_ROWS]},
+                              index=pd.Index([lab for _, _, lab in PHYSICAL_ROWS], name="KPI")),
+        solver=_solver_table(k.get("solver", {})),
+        plausibility=plausibility_table(section).reset_index() if section else None,
+        explanation=explain.explanation_text(limits, multipliers=shadow is not None),
+        shadow=binding, shadow_steps=0 if shadow is None else len(shadow),
+        limit_summary=explain.soft_limit_summary(frame, limits, s.dt), steps=steps,
+        active_steps=steps[(steps[state_cols] != "inactive").any(axis=1)])
+
+
+@st.cache_resource(max_entries=RUN_VIEWS, show_spinner=False)
+def comparison_view(runs: tuple[tuple[str, str, float], ...], _recs: tuple[RunRecord, ...]
+                    ) -> tuple[pd.DataFrame, Any]:
+    """The league table and the overlaid chart of ``runs`` (label, folder, trajectory stamp)."""
+    chosen = dict(zip((label for label, _, _ in runs), _recs, strict=True))
+    return (league_cells({k: r.kpis for k, r in chosen.items()}),
+            charts.comparison_figure({k: charts.thin(r.frame) for k, r in chosen.items()},
+                                     _recs[0].model))
 
 
 @st.cache_data(max_entries=64, show_spinner=False, ttl=600)
@@ -503,22 +608,22 @@ def layer_structure() -> Geometry | None:
         st.warning("The faithful variant only has the gable shape; choose 'corrected' in "
                    "layer 4 for other shapes.")
     try:
-        geo = layers.build_geometry(ss.shape, ss.length, ss.width, ss.wall_height,
-                                    ss.roof_tilt if ss.shape in ("gable", "lean_to") else 0.0,
-                                    ss.azimuth, ss.variant)
+        geo, derived, house, surfaces = structure_view(
+            ss.shape, float(ss.length), float(ss.width), float(ss.wall_height),
+            float(ss.roof_tilt) if ss.shape in ("gable", "lean_to") else 0.0,
+            float(ss.azimuth), ss.variant)
     except GhmpcError as exc:
         st.error(f"Structure: {message(exc)}")
         return None
-    derived = layers.derived_quantities(geo)
     cols = st.columns(len(derived))
     for col, (name, value) in zip(cols, derived.items(), strict=True):
         col.metric(name, f"{value:,.2f}")
     left, right = st.columns([3, 2])
     with left:
-        st.plotly_chart(charts.house_figure(geo), key="house_3d")
+        st.plotly_chart(house, key="house_3d")
     with right:
         st.markdown("**Cover surfaces**")
-        st.dataframe(layers.surfaces_table(geo), hide_index=True, key="surfaces_table")
+        st.dataframe(surfaces, hide_index=True, key="surfaces_table")
         if geo.faithful:
             st.caption("Faithful variant: the reference's geometry formulas (roof slant over "
                        "the full width, 1.5 × L·W·H volume).")
@@ -660,7 +765,8 @@ def layer_location(geo: Geometry | None) -> layers.LocationPreview | None:
         st.error(f"Cannot show the data until the settings are valid: {message(exc)}")
         return None
     with st.spinner("Loading weather, prices and carbon intensity ..."):
-        preview = cached_preview(json.dumps(s.to_dict(), sort_keys=True))
+        key = preview_key(s)
+        preview, figures = cached_preview(key), preview_figures(key)
     w = preview.weather
     st.markdown(f"**Site used for weather and sun:** {plain(w.location.name)} "
                 f"({w.location.latitude:.2f}° N, {w.location.longitude:.2f}° E) — "
@@ -673,14 +779,13 @@ def layer_location(geo: Geometry | None) -> layers.LocationPreview | None:
         if isinstance(used, SourceMeta) and used.fallback_used and ss.online:
             st.warning(f"{src.supplies.replace('_', ' ')}: online source not used — "
                        f"{message(used.fallback_reason)}")
-    st.plotly_chart(charts.weather_figure(w.weather), key="weather_chart")
+    st.plotly_chart(figures["weather"], key="weather_chart")
     st.caption(message(layers.source_caption("weather", preview.sources)))
-    st.plotly_chart(charts.irradiance_figure(preview.direct, preview.diffuse), key="poa_chart")
+    st.plotly_chart(figures["poa"], key="poa_chart")
     st.caption("Sunlight per surface: pvlib solar position and isotropic-sky transposition "
                f"({preview.sources.get('disturbances', {}).get('irradiance', '')}), computed "
                f"for {w.location.name}.")
-    st.plotly_chart(charts.economics_figure(preview.times, preview.price,
-                                            preview.carbon_intensity), key="econ_chart")
+    st.plotly_chart(figures["econ"], key="econ_chart")
     st.caption(message(layers.source_caption("price", preview.sources)))
     st.caption(message(layers.source_caption("carbon_intensity", preview.sources)))
     for name in preview.signals:  # the gas price of a boiler
@@ -1021,6 +1126,14 @@ def _solver_table(solver: dict[str, Any]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def results_fragment() -> None:
+    """The Results tab as a fragment of the page: its own widgets run only it again, but a run
+    deleted there changes the rest of the page too (the sidebar's list, the Run button)."""
+    if st.session_state.pop("runs_changed", False):
+        st.rerun(scope="app")
+    guarded(results_section)
+
+
 def results_section() -> None:
     ss = st.session_state
     runs: dict[str, RunRecord] = ss.runs
@@ -1035,10 +1148,11 @@ def results_section() -> None:
     ss.compare_runs = [k for k in ss.get("compare_runs", []) if k in runs]
     chosen = st.multiselect("Compare", labels, key="compare_runs")
     if chosen:  # every row with its unit, numbers by the reports' rule
-        st.table(league_cells({k: runs[k].kpis for k in chosen}))
-        st.plotly_chart(charts.comparison_figure(
-            {k: charts.thin(runs[k].frame) for k in chosen}, runs[chosen[0]].model),
-            key="compare_chart")
+        table, figure = comparison_view(
+            tuple((k, str(runs[k].folder), runs[k].stamp) for k in chosen),
+            tuple(runs[k] for k in chosen))
+        st.table(table)
+        st.plotly_chart(figure, key="compare_chart")
     if ss.get("run_view") not in labels:
         ss.run_view = labels[-1]
     v1, v2 = st.columns([3, 1], vertical_alignment="bottom")
@@ -1060,10 +1174,10 @@ def results_section() -> None:
 
 
 def run_details(rec: RunRecord) -> None:
-    s, k, frame = rec.settings, rec.kpis, rec.frame
-    drawn = charts.thin(frame)
+    s, k = rec.settings, rec.kpis
+    view = run_view(str(rec.folder), rec.stamp, rec)
+    figures = view.figures
     phys = k["physical"]
-    limits = s.limits
     st.markdown(f"### {plain(rec.label)}")
     installed = ""
     if (s.economics.preset, s.heat_source) != (DEFAULTS["economics"], DEFAULTS["heat_source"]):
@@ -1093,84 +1207,72 @@ def run_details(rec: RunRecord) -> None:
     t_kpi, t_growth, t_climate, t_act, t_energy, t_solver, t_explain, t_dl = st.tabs(
         ["KPIs", "Growth", "Climate", "Actuation", "Energy & CO2", "Solver", "Explanation",
          "Downloads"])
-    if len(drawn) < len(frame):
-        st.caption(f"Charts draw {len(drawn)} of the {len(frame)} rows (evenly spaced); the "
+    if view.drawn_rows < view.rows:
+        st.caption(f"Charts draw {view.drawn_rows} of the {view.rows} rows (evenly spaced); the "
                    "KPIs and downloads use every row.")
     with t_kpi:
         st.markdown("**KPI table** (as in the paper; EUR, revenues positive, costs negative)")
-        st.table(styled(kpi_table(k)))
-        extra = pd.DataFrame({"value": [float(k[sec][key]) for sec, key, _ in PHYSICAL_ROWS]},
-                             index=pd.Index([lab for _, _, lab in PHYSICAL_ROWS], name="KPI"))
+        st.table(styled(view.kpis))
         st.markdown("**Physical figures and limit hours**")
-        st.table(styled(extra))
-        plausibility_view(k.get("plausibility"), rec.label)
+        st.table(styled(view.physical))
+        plausibility_view(k.get("plausibility"), view.plausibility, rec.label)
     with t_growth:
-        st.plotly_chart(charts.growth_figure(drawn, rec.model),
-                        key=f"growth_{rec.label}")
+        st.plotly_chart(figures["growth"], key=f"growth_{rec.label}")
     with t_climate:
-        st.plotly_chart(charts.climate_figure(drawn, limits), key=f"climate_{rec.label}")
+        st.plotly_chart(figures["climate"], key=f"climate_{rec.label}")
     with t_act:
-        st.plotly_chart(charts.actuation_figure(drawn, rec.model.actuators.specs),
-                        key=f"act_{rec.label}")
+        st.plotly_chart(figures["act"], key=f"act_{rec.label}")
         if not rec.choice.is_default:
             parts = [f"{spec.label} " + (f"{v['scale_pct']:g} %" if v["enabled"] else "off")
                      for spec, v in zip(rec.model.actuators.specs, rec.choice.to_dict().values(),
                                         strict=True)]
             st.caption("Actuators of this run: " + ", ".join(parts))
     with t_energy:
-        st.plotly_chart(charts.energy_figure(frame, rec.model, s.dt, phys),
-                        key=f"energy_{rec.label}")
+        st.plotly_chart(figures["energy"], key=f"energy_{rec.label}")
     with t_solver:
-        st.dataframe(_solver_table(k.get("solver", {})), hide_index=True,
-                     key=f"solver_table_{rec.label}")
-        info = registry.get(s.controller)
-        if info.has_solver:
-            st.plotly_chart(charts.solver_figure(drawn), key=f"solver_{rec.label}")
+        st.dataframe(view.solver, hide_index=True, key=f"solver_table_{rec.label}")
+        if "solver" in figures:
+            st.plotly_chart(figures["solver"], key=f"solver_{rec.label}")
         else:
-            st.caption(f"{s.controller} ({info.label}) solves no optimisation problem.")
+            st.caption(f"{s.controller} ({registry.get(s.controller).label}) solves no "
+                       "optimisation problem.")
     with t_explain:
-        explanation(rec, limits)
+        explanation(rec, view)
     with t_dl:
         downloads(rec)
 
 
-def plausibility_view(section: dict[str, Any] | None, label: str) -> None:
+def plausibility_view(section: dict[str, Any] | None, table: pd.DataFrame | None,
+                      label: str) -> None:
     """Every figure against its published envelope, those outside first (their warnings stand
     above the tabs); plain text, so that units and signs print as they are."""
     st.markdown("**Plausibility**")
-    if not section:
+    if not section or table is None:
         st.caption("This run's KPIs were written without the plausibility figures.")
         return
     n = section["n_outside"]
     st.text(f"{n} of {len(section['figures'])} figures lie outside their envelope"
             + (" (listed first)." if n else ".")
             + f" Sources and reasons: docs/kpis.md, Plausibility. {section['daylight']}.")
-    st.dataframe(plausibility_table(section).reset_index(), hide_index=True,
-                 key=f"plausibility_{label}")
+    st.dataframe(table, hide_index=True, key=f"plausibility_{label}")
 
 
-def explanation(rec: RunRecord, limits: Limits) -> None:
-    frame, dt_s = rec.frame, rec.settings.dt
-    shadow = explain.shadow_prices(frame, dt_s)
-    st.markdown(explain.explanation_text(limits, multipliers=shadow is not None))
-    if shadow is not None:
-        values = [c for c in shadow.columns if c != "time"]
-        binding = shadow[(shadow[values] > 0).any(axis=1)]
-        st.markdown(f"**Shadow prices of the limits** ({len(binding)} of {len(shadow)} steps "
-                    "with a binding limit shown; the others are 0)")
-        st.dataframe(binding, hide_index=True, key=f"shadow_prices_{rec.label}",
+def explanation(rec: RunRecord, view: RunView) -> None:
+    st.markdown(view.explanation)
+    if view.shadow is not None:
+        values = [c for c in view.shadow.columns if c != "time"]
+        st.markdown(f"**Shadow prices of the limits** ({len(view.shadow)} of {view.shadow_steps} "
+                    "steps with a binding limit shown; the others are 0)")
+        st.dataframe(view.shadow, hide_index=True, key=f"shadow_prices_{rec.label}",
                      column_config={c: st.column_config.NumberColumn(c, format="%.3f")
                                     for c in values})
     st.markdown("**Limits over the run**")
-    st.dataframe(explain.soft_limit_summary(frame, limits, dt_s), hide_index=True,
-                 key=f"limit_summary_{rec.label}")
-    steps = explain.soft_limit_steps(frame, limits)
-    st.plotly_chart(charts.soft_limit_figure(steps), key=f"limits_{rec.label}")
+    st.dataframe(view.limit_summary, hide_index=True, key=f"limit_summary_{rec.label}")
+    st.plotly_chart(view.figures["limits"], key=f"limits_{rec.label}")
     only = st.checkbox("Only steps where a limit is violated or just met", value=True,
                        key=f"only_active_{rec.label}")
-    state_cols = [c for c in steps.columns if c.endswith(": state")]
-    shown = steps[(steps[state_cols] != "inactive").any(axis=1)] if only else steps
-    st.caption(f"{len(shown)} of {len(steps)} steps shown.")
+    shown = view.active_steps if only else view.steps
+    st.caption(f"{len(shown)} of {len(view.steps)} steps shown.")
     st.dataframe(shown, hide_index=True, key=f"limit_steps_{rec.label}")
 
 
@@ -1285,7 +1387,8 @@ def page() -> None:
         guarded(run_controls, s, geo)
         lesson_links("control")
     with tabs[4]:
-        guarded(results_section)
+        # a widget of the Results tab (Compare, Show run, a filter) runs only the tab again
+        st.fragment(results_fragment)()
     with tabs[5]:
         guarded(lessons_tab)
 

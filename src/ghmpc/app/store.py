@@ -214,6 +214,12 @@ class StoredRun:
         return _slug(self.label)
 
     @property
+    def stamp(self) -> float:
+        """When the trajectory was written (its file's modification time): with the folder,
+        what the page's caches of the run are keyed by."""
+        return (self.folder / "trajectory.parquet").stat().st_mtime
+
+    @property
     def frame(self) -> pd.DataFrame:
         """The trajectory, read from the folder (the last :data:`FRAMES_IN_MEMORY` read are
         kept by the process, so a session's runs do not stay in the server's memory)."""
