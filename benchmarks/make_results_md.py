@@ -194,12 +194,29 @@ def runs_tables(d: Json) -> list[Table]:
 def app_tables(d: Json) -> list[Table]:
     rows = [[label, fmt(d.get(key))] for label, key in (
         ("server up", "server_up_s"), ("page ready", "page_ready_s"),
-        ("click to the finished message", "click_to_finished_message_s"),
-        ("click to the plotted results", "click_to_plotted_results_s"))]
-    cpu = d.get("cpu_s_click_to_finished") or {}
-    return [("Times [s]", ["from the start", "s"], rows),
-            ("CPU seconds from the click to the finished message", ["process", "CPU-s"],
-             [[k.replace("_", " "), fmt(v, ".2f")] for k, v in cpu.items()])]
+        ("click to the plotted results", "click_to_plotted_results_s"),
+        ("run on disk to its results drawn", "disk_to_drawn_s"))]
+    tables: list[Table] = [("Times [s]", ["from the start", "s"], rows)]
+    server = d.get("server_cpu_s") or {}
+    if server:
+        target = d.get("target") or {}
+        cpu_rows = [[f"widget change: {k}", fmt(v, ".3f")]
+                    for k, v in (server.get("widget_change") or {}).items()]
+        cpu_rows += [
+            [f"widget change, median / max (target {fmt(target.get('widget_change_cpu_s'), 'g')})",
+             f"{fmt(server.get('widget_change_median'), '.3f')} / "
+             f"{fmt(server.get('widget_change_max'), '.3f')}"],
+            [f"results draw (target {fmt(target.get('results_draw_cpu_s'), 'g')})",
+             fmt(server.get("results_draw"), ".3f")],
+            ["per second while the run runs", fmt(server.get("while_running_per_s"), ".3f")],
+            ["per second idle (subtracted above)", fmt(server.get("idle_per_s"), ".3f")],
+            ["first page", fmt(server.get("first_page"), ".2f")]]
+        tables.append(("The web server's CPU seconds per interaction", ["interaction", "CPU-s"],
+                       cpu_rows))
+    cpu = d.get("cpu_s_click_to_drawn") or d.get("cpu_s_click_to_finished") or {}
+    tables.append(("CPU seconds from the click to the drawn results", ["process", "CPU-s"],
+                   [[k.replace("_", " "), fmt(v, ".2f")] for k, v in cpu.items()]))
+    return tables
 
 
 def _stats_row(label: str, s: Any) -> list[str]:
@@ -396,7 +413,9 @@ SECTIONS: dict[str, Section] = {
     "app": Section(
         "The app, one run", f"{_PY} benchmarks/bench_app.py",
         "A 1-day economic MPC started from `ghmpc app` in Chromium (Playwright): from the click "
-        "on Run to the finished message and to the plotted results.", app_tables),
+        "on Run to the plotted results, from the run on disk to its results drawn, and the web "
+        "server's CPU seconds per widget change and per results draw (net of its idle CPU).",
+        app_tables),
     "app_load": Section(
         "The app under load", f"{_PY} benchmarks/bench_app_load.py",
         "30 browser sessions each start the default 1-day run on one app server with 2 "
