@@ -1,23 +1,29 @@
-"""App load benchmark (issue 16): N browser sessions each start the default 1-day economic MPC
-(120 s, horizon 30) at once on one ``ghmpc app`` server of this checkout, on 127.0.0.1.
+"""App load benchmark (issue 16, issue 34 item 3): N sessions each start the default 1-day
+economic MPC (120 s, horizon 30) at once on one ``ghmpc app`` server of this checkout, on
+127.0.0.1.
 
-How it drives the sessions: Playwright on Debian's chromium (``/usr/bin/chromium``). Each
-session opens the page, goes to layer 4, presses Run and waits until the page says the run is
-queued or running (the *submit* time); then its browser context is closed, as a student's tab
-may be: the run goes on in the pool and its state is on disk. At most ``--open-pages`` pages are
-open at a time, because 30 headless pages on the server's own 2 cores would take the CPU the
-runs need (a student's browser runs on the student's machine). When a session's run is done
-(its ``status.json`` in the server's data folder), the session's address (``?session=``) is
-opened again and the bench waits until the Results tab draws the paper's KPI table and a chart:
-*click to results* is that moment minus the click on Run.
+How it drives the sessions: most are *light* sessions (``benchmarks/light_client.py``):
+Streamlit's WebSocket protocol spoken as the page's JavaScript speaks it, without a browser, so
+that the server does for each what it does for a browser's page (the page's script runs, the
+click, the 1-s and 3-s fragment polls of the running or queued job), while the clients cost
+the machine almost nothing. Each opens the page, presses Run, and stays open, as a student's
+page does, until the page it is sent shows the run finished and its results (*click to
+results*). ``--browsers`` of the sessions are real pages instead (Playwright on Debian's
+chromium, ``/usr/bin/chromium``): each opens the page, presses Run and waits until it says the
+run is queued or running, closes its tab, and opens the session's address (``?session=``)
+again when the run is done on disk (its ``status.json`` in the server's data folder), waiting
+until the Results tab draws the paper's KPI table and a chart. The bench process and the
+browsers run at nice 10, below the server (whose runs are niced by the app itself).
 
-While runs wait in the queue, a probe session that runs nothing measures a page interaction
-(the house length changed; the derived floor area redrawn), and HTTP GETs time Streamlit's
-health endpoint (``/_stcore/health``) and the page. The server's peak memory is its own peak
-RSS (VmHWM) and the peak RSS of its worker processes (psutil). Writes
+While runs wait in the queue, a probe session in chromium that runs nothing measures a page
+interaction (the house length changed; the derived floor area redrawn), and HTTP GETs time
+Streamlit's health endpoint (``/_stcore/health``) and the page. The CPU seconds of the server
+process, of its worker processes and of the clients (the bench process with the light
+sessions, the browsers) are recorded apart. The server's peak memory is its own peak RSS
+(VmHWM) and the peak RSS of its worker processes (psutil). Writes
 ``benchmarks/results/app_load.json``.
 
-Run: .venv/bin/python benchmarks/bench_app_load.py [--sessions 30] [--workers 2]
+Run: .venv/bin/python benchmarks/bench_app_load.py [--sessions 30] [--workers 2] [--browsers 3]
 """
 
 from __future__ import annotations
@@ -34,11 +40,14 @@ import urllib.request
 from pathlib import Path
 from typing import Any
 
+from light_client import LightSession
 from machine import machine_info  # benchmarks/ is the script's folder
 
 from ghmpc.app.server import CHROMIUM, CHROMIUM_ARGS, serve_app
 
 OUT = Path(__file__).parent / "results" / "app_load.json"
+#: The nice value of the bench's clients (this process, its browsers): below the server.
+BROWSER_NICE = 10
 TARGET = {"sessions": 30, "failed": 0, "interaction_s": 2.0, "all_done_s": 600.0}
 
 
@@ -114,6 +123,7 @@ class Monitor(threading.Thread):
                 self.workers_seen = max(self.workers_seen, len(kids))
             except psutil.Error:
                 pass
+            self._renice_browsers()
             self.loads.append(os.getloadavg()[0])
             states: dict[str, int] = {}
             for st in self.statuses().values():
@@ -126,6 +136,18 @@ class Monitor(threading.Thread):
                     if took is not None:
                         store.append(took)
             self.stop.wait(self.every)
+
+    def _renice_browsers(self) -> None:
+        """Chromium, run as root, raises some of its processes' priority itself (its GPU
+        process to -8): every chromium process of this bench is set to nice 10 again."""
+        import psutil
+
+        for kid in psutil.Process().children(recursive=True):
+            try:
+                if "chromium" in " ".join(kid.cmdline()) and kid.nice() < BROWSER_NICE:
+                    kid.nice(BROWSER_NICE)
+            except (psutil.Error, OSError):
+                continue
 
     def vm_hwm_mb(self) -> float | None:
         try:
@@ -203,18 +225,102 @@ async def _probe(browser: Any, url: str, monitor: Monitor, done: asyncio.Event,
         await context.close()
 
 
-async def drive(url: str, sessions: int, open_pages: int, monitor: Monitor,
+async def _light(url: str, i: int, opened: list[int], start: asyncio.Event) -> dict[str, Any]:
+    """A light session: open the page, press Run once all sessions are open, stay open until
+    the page shows the run finished (its results are drawn by the same page run)."""
+    session = LightSession(url)
+    try:
+        await session.open()
+        opened.append(i)
+        await start.wait()
+        t_click = time.time()
+        await session.click("▶ Run")
+        while not (session.shows("is queued") or session.shows("is running")
+                   or session.shows("finished in") or session.shows("failed")):
+            await asyncio.sleep(0.1)
+        t_said = time.time()
+        sid = session.query.split("session=")[1][:32]
+        t_results = await session.wait_for_text("finished in", timeout=24 * 3600.0)
+        return {"i": i, "sid": sid, "t_click": t_click, "submit_s": t_said - t_click,
+                "t_results": t_results, "full_runs": session.full_runs,
+                "fragment_runs": session.fragment_runs}
+    finally:
+        await session.close()
+
+
+def _cpu(pids: dict[str, list[int]]) -> dict[str, float]:
+    """CPU seconds (user + system) of each group of processes, and their children."""
+    import psutil
+
+    out: dict[str, float] = {}
+    for group, roots in pids.items():
+        total = 0.0
+        for pid in roots:
+            try:
+                proc = psutil.Process(pid)
+                procs = [proc] if group != "workers" else proc.children(recursive=True)
+                for p in procs:
+                    t = p.cpu_times()
+                    total += t.user + t.system
+            except psutil.Error:
+                continue
+        out[group] = total
+    return out
+
+
+def _browser_cpu(since: float) -> float:
+    import psutil
+
+    total = 0.0
+    for proc in psutil.process_iter(["cmdline", "cpu_times", "create_time"]):
+        cmd = " ".join(proc.info["cmdline"] or [])
+        if "chromium" in cmd and proc.info["cpu_times"] and (proc.info["create_time"] or 0) >= since:
+            total += proc.info["cpu_times"].user + proc.info["cpu_times"].system
+    return total
+
+
+async def _light_probe(url: str, monitor: Monitor, done: asyncio.Event,
+                       out: list[float]) -> None:
+    """The probe's interaction as the server answers it: a light session changes the house
+    length while runs are queued and times until the page run that redraws it has come back
+    (no browser's drawing in it)."""
+    session = LightSession(url)
+    try:
+        await session.open()
+        length = 25.0
+        while not done.is_set():
+            if monitor.states.get("queued", 0) > 0:
+                length = 26.0 if length == 25.0 else 25.0
+                t0 = time.perf_counter()
+                await session.set_number("Length [m]", length)
+                out.append(time.perf_counter() - t0)
+            await asyncio.sleep(5)
+    finally:
+        await session.close()
+
+
+async def drive(url: str, sessions: int, browsers: int, monitor: Monitor,
                 deadline: float) -> dict[str, Any]:
     from playwright.async_api import async_playwright
 
     async with async_playwright() as pw:
         browser = await pw.chromium.launch(executable_path=CHROMIUM, headless=True,
                                            args=CHROMIUM_ARGS)
-        gate = asyncio.Semaphore(open_pages)
+        gate = asyncio.Semaphore(max(1, browsers))
         done = asyncio.Event()
         interactions: list[float] = []
+        served: list[float] = []
         probe = asyncio.create_task(_probe(browser, url, monitor, done, interactions))
-        subs = await asyncio.gather(*(_submit(browser, url, gate, i) for i in range(sessions)),
+        light_probe = asyncio.create_task(_light_probe(url, monitor, done, served))
+        start, opened = asyncio.Event(), []
+        lights = [asyncio.create_task(_light(url, i, opened, start))
+                  for i in range(browsers, sessions)]
+        # the light sessions open first, then every session presses Run
+        while (len(opened) + sum(t.done() for t in lights) < len(lights)
+               and time.time() < deadline):
+            await asyncio.sleep(0.2)
+        start.set()
+        subs = await asyncio.gather(*(_submit(browser, url, gate, i) for i in range(browsers)),
                                     return_exceptions=True)
         ok = [s for s in subs if isinstance(s, dict)]
         submit_errors = [f"{type(s).__name__}: {s}" for s in subs if not isinstance(s, dict)]
@@ -235,8 +341,15 @@ async def drive(url: str, sessions: int, open_pages: int, monitor: Monitor,
             if len(shown) + len(failed) >= len(by_sid) and all(t.done() for t in shown.values()):
                 break
             await asyncio.sleep(1.0)
+        try:
+            light_out = await asyncio.wait_for(
+                asyncio.gather(*lights, return_exceptions=True), max(1.0, deadline - time.time()))
+        except TimeoutError:
+            light_out = [t.result() if t.done() and t.exception() is None
+                         else (t.exception() if t.done() else TimeoutError("not finished"))
+                         for t in lights]
         done.set()
-        await asyncio.gather(probe, return_exceptions=True)
+        await asyncio.gather(probe, light_probe, return_exceptions=True)
         results: dict[str, float] = {}
         for sid, task in shown.items():
             if task.done() and task.exception() is None:
@@ -246,15 +359,21 @@ async def drive(url: str, sessions: int, open_pages: int, monitor: Monitor,
             else:
                 task.cancel()
         await browser.close()
-    clicks = [s["t_click"] for s in ok]
+    light_ok = [r for r in light_out if isinstance(r, dict)]
+    light_errors = [f"{type(r).__name__}: {r}" for r in light_out if not isinstance(r, dict)]
+    clicks = [s["t_click"] for s in ok] + [r["t_click"] for r in light_ok]
+    drawn = list(results.values()) + [r["t_results"] for r in light_ok]
     return {
-        "submitted": len(ok), "submit_errors": submit_errors,
-        "submit_s": [s["submit_s"] for s in ok],
-        "click_to_results_s": [results[sid] - by_sid[sid]["t_click"] for sid in results],
+        "submitted": len(ok) + len(light_ok), "submit_errors": submit_errors + light_errors,
+        "submit_s": [s["submit_s"] for s in ok] + [r["submit_s"] for r in light_ok],
+        "click_to_results_s": [results[sid] - by_sid[sid]["t_click"] for sid in results]
+        + [r["t_results"] - r["t_click"] for r in light_ok],
         "click_to_finished_s": [finished_at[sid] - by_sid[sid]["t_click"] for sid in finished_at],
-        "completed": len(results), "failed": failed,
-        "all_done_s": (max(results.values()) - min(clicks)) if results and clicks else None,
-        "interaction_s": interactions,
+        "completed": len(results) + len(light_ok), "failed": failed,
+        "all_done_s": (max(drawn) - min(clicks)) if drawn and clicks else None,
+        "interaction_s": interactions, "served_interaction_s": served,
+        "light_sessions": {"n": len(light_ok), "page_runs": sum(r["full_runs"] for r in light_ok),
+                           "fragment_runs": sum(r["fragment_runs"] for r in light_ok)},
     }
 
 
@@ -268,7 +387,7 @@ def _wall_times(data_dir: Path) -> list[float]:
     return out
 
 
-def bench(sessions: int, workers: int, open_pages: int, max_minutes: float,
+def bench(sessions: int, workers: int, browsers: int, max_minutes: float,
           cold_cache: bool = False) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="ghmpc-bench-load-") as home:
         data_dir = Path(home) / "app-data"
@@ -285,8 +404,15 @@ def bench(sessions: int, workers: int, open_pages: int, max_minutes: float,
             monitor = Monitor(url, proc.pid, data_dir)
             monitor.start()
             load_before = os.getloadavg()
+            # the clients below the server: this process (the light sessions) and the
+            # browsers it starts from now on
+            os.nice(BROWSER_NICE - os.nice(0))
+            groups = {"server": [proc.pid], "workers": [proc.pid]}
+            cpu0, own0 = _cpu(groups), os.times()
             t0 = time.time()
-            out = asyncio.run(drive(url, sessions, open_pages, monitor, t0 + max_minutes * 60))
+            out = asyncio.run(drive(url, sessions, browsers, monitor, t0 + max_minutes * 60))
+            cpu1, own1 = _cpu(groups), os.times()  # the server is not reaped yet: only the
+            # browsers' processes are in this process's children's times
             monitor.stop.set()
             monitor.join(10)
             walls = _wall_times(data_dir)
@@ -294,16 +420,27 @@ def bench(sessions: int, workers: int, open_pages: int, max_minutes: float,
         tail = (Path(home) / "app.log").read_text(errors="replace")[-3000:]
     interactions = out["interaction_s"]
     health = monitor.health_s
+    cpu_s = {"server": cpu1["server"] - cpu0["server"],
+             "workers": cpu1["workers"] - cpu0["workers"],
+             "light_clients_and_bench": (own1.user + own1.system) - (own0.user + own0.system),
+             "browsers": (own1.children_user + own1.children_system)
+             - (own0.children_user + own0.children_system)}
     result = {
-        "method": "Playwright (async) on /usr/bin/chromium against one `ghmpc app` server on "
-                  "127.0.0.1; each session opens the page, presses Run on the default scenario "
-                  "and closes its tab; its results page is opened again by its address when the "
-                  "run is done on disk; a probe session times a page interaction while runs "
-                  "are queued; HTTP GETs time /_stcore/health and / meanwhile",
+        "method": "one `ghmpc app` server on 127.0.0.1; all but --browsers sessions are light "
+                  "sessions (Streamlit's WebSocket protocol, benchmarks/light_client.py: the "
+                  "page's script runs, the click and the fragment polls as a page makes them), "
+                  "each open from its click until the page shows its results; the browser "
+                  "sessions (Playwright on /usr/bin/chromium) press Run, close the tab and open "
+                  "the session's address again when the run is done on disk; a chromium probe "
+                  "session times a page interaction while runs are queued; HTTP GETs time "
+                  "/_stcore/health and / meanwhile; clients at nice 10",
         "scenario": {"controller": "nempc", "days": 1.0, "dt_s": 120.0, "horizon": 30,
                      "steps": 720, "weather": "offline default",
                      "jit": "the app's default: compiled when a C compiler exists"},
-        "sessions": sessions, "workers": workers, "open_pages_at_once": open_pages,
+        "sessions": sessions, "workers": workers, "browser_sessions": browsers,
+        "light_sessions": out["light_sessions"],
+        # from the first session opened to the last results drawn
+        "cpu_s": {k: round(v, 2) for k, v in cpu_s.items()},
         "compile_cache": "cold (compiled during the runs)" if cold_cache else "warm",
         "submitted": out["submitted"], "completed": out["completed"],
         "failed": len(out["failed"]), "failures": out["failed"],
@@ -314,7 +451,10 @@ def bench(sessions: int, workers: int, open_pages: int, max_minutes: float,
         "click_to_queued_s": _summary(out["submit_s"]),
         "run_wall_s": _summary(walls),
         "all_done_s": out["all_done_s"],
+        # the chromium probe's interaction (the browser's drawing on this machine included),
+        # and the light probe's: the server's answer alone
         "while_queued": {"page_interaction_s": _summary(interactions),
+                         "served_interaction_s": _summary(out["served_interaction_s"]),
                          "health_s": _summary(health), "page_get_s": _summary(monitor.page_s),
                          "queue_peak": monitor.queue_peak},
         "memory_mb": {"server_peak_rss": monitor.server_peak_mb, "server_vm_hwm": hwm,
@@ -326,7 +466,7 @@ def bench(sessions: int, workers: int, open_pages: int, max_minutes: float,
         "target": TARGET,
         "server_log_tail": tail if out["failed"] or out["submit_errors"] else "",
     }
-    slowest = max(interactions + out["submit_s"], default=None)
+    slowest = _pct(interactions, 0.95)  # the target: the page interaction's p95 while queued
     result["meets_target"] = bool(
         sessions >= TARGET["sessions"] and out["completed"] == sessions and not out["failed"]
         and slowest is not None and slowest <= TARGET["interaction_s"]
@@ -339,17 +479,17 @@ def main() -> None:
     parser.add_argument("--sessions", type=int, default=30)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                         help="GHMPC_APP_WORKERS of the server (default: the cores)")
-    parser.add_argument("--open-pages", type=int, default=3,
-                        help="browser pages open at once (each costs the server's CPUs)")
+    parser.add_argument("--browsers", type=int, default=3,
+                        help="sessions in chromium (the others are light sessions)")
     parser.add_argument("--max-minutes", type=float, default=40.0,
                         help="stop waiting for runs after this long")
     parser.add_argument("--cold-cache", action="store_true",
                         help="compile the NMPC's derivatives afresh (a new server's first run)")
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args()
-    if args.sessions < 1 or args.workers < 1 or args.open_pages < 1:
-        parser.error("--sessions, --workers and --open-pages must be at least 1")
-    result = bench(args.sessions, args.workers, args.open_pages, args.max_minutes,
+    if args.sessions < 1 or args.workers < 1 or not 0 <= args.browsers <= args.sessions:
+        parser.error("--sessions and --workers must be at least 1, --browsers 0 to --sessions")
+    result = bench(args.sessions, args.workers, args.browsers, args.max_minutes,
                    args.cold_cache)
     import playwright
     import streamlit

@@ -232,6 +232,9 @@ def app_load_tables(d: Json) -> list[Table]:
         ("click to drawn results", "click_to_results_s"), ("run wall", "run_wall_s"))]
     rows.append(_stats_row("page interaction while queued",
                            get(d, "while_queued", "page_interaction_s")))
+    if get(d, "while_queued", "served_interaction_s"):
+        rows.append(_stats_row("the server's answer to it (light probe)",
+                               get(d, "while_queued", "served_interaction_s")))
     t = d.get("target") or {}
     summary = [["sessions submitted / completed / failed",
                 f"{d.get('submitted')} / {d.get('completed')} / {d.get('failed')}"],
@@ -240,7 +243,17 @@ def app_load_tables(d: Json) -> list[Table]:
                ["peak memory, server and workers", fmt(get(d, "memory_mb", "server_and_workers_peak"),
                                                        ".0f", " MB")],
                ["meets the target", yes(d.get("meets_target"))]]
-    return [("Load", ["", ""], summary), ("Times", head, rows)]
+    if d.get("browser_sessions") is not None:
+        light = d.get("light_sessions") or {}
+        summary.insert(1, ["sessions in chromium / light (WebSocket)",
+                           f"{d.get('browser_sessions')} / {light.get('n', '–')}"])
+    tables: list[Table] = [("Load", ["", ""], summary), ("Times", head, rows)]
+    cpu = d.get("cpu_s") or {}
+    if cpu:
+        tables.append(("CPU seconds from the first session to the last results",
+                       ["processes", "CPU-s"],
+                       [[k.replace("_", " "), fmt(v, ".1f")] for k, v in cpu.items()]))
+    return tables
 
 
 def env_tables(d: Json) -> list[Table]:
@@ -418,8 +431,10 @@ SECTIONS: dict[str, Section] = {
         app_tables),
     "app_load": Section(
         "The app under load", f"{_PY} benchmarks/bench_app_load.py",
-        "30 browser sessions each start the default 1-day run on one app server with 2 "
-        "workers: queueing, completion and page responsiveness while runs wait.",
+        "N sessions each start the default 1-day run on one app server with 2 workers: "
+        "queueing, completion and page responsiveness while runs wait (the file's `method` says "
+        "how the sessions were driven; with light sessions, the CPU of the server, its workers "
+        "and the clients apart).",
         app_load_tables),
     "quality": Section(
         "Quality of the fast path: closed-loop totals", f"{_PY} benchmarks/bench_quality.py",
