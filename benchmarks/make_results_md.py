@@ -194,12 +194,29 @@ def runs_tables(d: Json) -> list[Table]:
 def app_tables(d: Json) -> list[Table]:
     rows = [[label, fmt(d.get(key))] for label, key in (
         ("server up", "server_up_s"), ("page ready", "page_ready_s"),
-        ("click to the finished message", "click_to_finished_message_s"),
-        ("click to the plotted results", "click_to_plotted_results_s"))]
-    cpu = d.get("cpu_s_click_to_finished") or {}
-    return [("Times [s]", ["from the start", "s"], rows),
-            ("CPU seconds from the click to the finished message", ["process", "CPU-s"],
-             [[k.replace("_", " "), fmt(v, ".2f")] for k, v in cpu.items()])]
+        ("click to the plotted results", "click_to_plotted_results_s"),
+        ("run on disk to its results drawn", "disk_to_drawn_s"))]
+    tables: list[Table] = [("Times [s]", ["from the start", "s"], rows)]
+    server = d.get("server_cpu_s") or {}
+    if server:
+        target = d.get("target") or {}
+        cpu_rows = [[f"widget change: {k}", fmt(v, ".3f")]
+                    for k, v in (server.get("widget_change") or {}).items()]
+        cpu_rows += [
+            [f"widget change, median / max (target {fmt(target.get('widget_change_cpu_s'), 'g')})",
+             f"{fmt(server.get('widget_change_median'), '.3f')} / "
+             f"{fmt(server.get('widget_change_max'), '.3f')}"],
+            [f"results draw (target {fmt(target.get('results_draw_cpu_s'), 'g')})",
+             fmt(server.get("results_draw"), ".3f")],
+            ["per second while the run runs", fmt(server.get("while_running_per_s"), ".3f")],
+            ["per second idle (subtracted above)", fmt(server.get("idle_per_s"), ".3f")],
+            ["first page", fmt(server.get("first_page"), ".2f")]]
+        tables.append(("The web server's CPU seconds per interaction", ["interaction", "CPU-s"],
+                       cpu_rows))
+    cpu = d.get("cpu_s_click_to_drawn") or d.get("cpu_s_click_to_finished") or {}
+    tables.append(("CPU seconds from the click to the drawn results", ["process", "CPU-s"],
+                   [[k.replace("_", " "), fmt(v, ".2f")] for k, v in cpu.items()]))
+    return tables
 
 
 def _stats_row(label: str, s: Any) -> list[str]:
@@ -215,6 +232,9 @@ def app_load_tables(d: Json) -> list[Table]:
         ("click to drawn results", "click_to_results_s"), ("run wall", "run_wall_s"))]
     rows.append(_stats_row("page interaction while queued",
                            get(d, "while_queued", "page_interaction_s")))
+    if get(d, "while_queued", "served_interaction_s"):
+        rows.append(_stats_row("the server's answer to it (light probe)",
+                               get(d, "while_queued", "served_interaction_s")))
     t = d.get("target") or {}
     summary = [["sessions submitted / completed / failed",
                 f"{d.get('submitted')} / {d.get('completed')} / {d.get('failed')}"],
@@ -223,7 +243,17 @@ def app_load_tables(d: Json) -> list[Table]:
                ["peak memory, server and workers", fmt(get(d, "memory_mb", "server_and_workers_peak"),
                                                        ".0f", " MB")],
                ["meets the target", yes(d.get("meets_target"))]]
-    return [("Load", ["", ""], summary), ("Times", head, rows)]
+    if d.get("browser_sessions") is not None:
+        light = d.get("light_sessions") or {}
+        summary.insert(1, ["sessions in chromium / light (WebSocket)",
+                           f"{d.get('browser_sessions')} / {light.get('n', '–')}"])
+    tables: list[Table] = [("Load", ["", ""], summary), ("Times", head, rows)]
+    cpu = d.get("cpu_s") or {}
+    if cpu:
+        tables.append(("CPU seconds from the first session to the last results",
+                       ["processes", "CPU-s"],
+                       [[k.replace("_", " "), fmt(v, ".1f")] for k, v in cpu.items()]))
+    return tables
 
 
 def env_tables(d: Json) -> list[Table]:
@@ -396,11 +426,15 @@ SECTIONS: dict[str, Section] = {
     "app": Section(
         "The app, one run", f"{_PY} benchmarks/bench_app.py",
         "A 1-day economic MPC started from `ghmpc app` in Chromium (Playwright): from the click "
-        "on Run to the finished message and to the plotted results.", app_tables),
+        "on Run to the plotted results, from the run on disk to its results drawn, and the web "
+        "server's CPU seconds per widget change and per results draw (net of its idle CPU).",
+        app_tables),
     "app_load": Section(
         "The app under load", f"{_PY} benchmarks/bench_app_load.py",
-        "30 browser sessions each start the default 1-day run on one app server with 2 "
-        "workers: queueing, completion and page responsiveness while runs wait.",
+        "N sessions each start the default 1-day run on one app server with 2 workers: "
+        "queueing, completion and page responsiveness while runs wait (the file's `method` says "
+        "how the sessions were driven; with light sessions, the CPU of the server, its workers "
+        "and the clients apart).",
         app_load_tables),
     "quality": Section(
         "Quality of the fast path: closed-loop totals", f"{_PY} benchmarks/bench_quality.py",
