@@ -124,8 +124,8 @@ def test_the_preview_cache_leaves_out_only_settings_the_preview_does_not_use():
         transcription="multiple_shooting", jit=True, forecast="noisy", forecast_seed=3,
         seed_weight=now["seed_weight"] + 20.0, t_air_min=now["t_air_min"] + 1.0,
         t_air_max=now["t_air_max"] - 1.0, rh_max=now["rh_max"] - 2.0,
-        co2_max=now["co2_max"] - 100.0,
-        **{k: not now[k] for k in ("co2_cost", "limit_cost", "co2_dosing_stop")},
+        co2_max=now["co2_max"] - 100.0, co2_vent_max=a.co2_vent_max + 10.0,
+        **{k: not getattr(a, k) for k in ("co2_cost", "limit_cost", "co2_dosing_stop")},
         **{k: now[k] * 1.5 for k in ("lettuce_price", "social_cost_co2", "price_air_low",
                                      "price_air_high", "price_co2_high", "price_rh_high")})
     assert set(changed) == set(main.PREVIEW_IGNORES)

@@ -438,7 +438,7 @@ def _have_compiler() -> bool:
 PREVIEW_IGNORES = ("controller", "horizon", "co2_cost", "solver", "transcription", "jit",
                    "seed_weight", "lettuce_price", "social_cost_co2", "co2_max", "t_air_min",
                    "t_air_max", "rh_max", "limit_cost", *(f"price_{k}" for k in LIMIT_KEYS),
-                   "forecast", "forecast_seed", "co2_dosing_stop")
+                   "forecast", "forecast_seed", "co2_dosing_stop", "co2_vent_max")
 #: Finished runs whose figures and tables the server process keeps, over all sessions.
 RUN_VIEWS = 16
 
