@@ -253,30 +253,35 @@ def _explicit(ctx: typer.Context) -> set[str]:
             if getattr(ctx.get_parameter_source(name), "name", "") == "COMMANDLINE"}
 
 
-@app.command()
-@with_scenario_options
-def run(
-    out: Annotated[Path, typer.Option(help="output folder")] = Path("results/run"),
-    resume: Annotated[bool, typer.Option(help="continue a stopped run in --out")] = False,
-    scenario: Annotated[Path | None, typer.Option(
-        help="scenario file: JSON (e.g. a run's scenario.json) or TOML; the options given "
-             "override its settings")] = None,
-    overwrite: Annotated[bool, typer.Option(help="replace a finished or stopped run in --out")] = False,
-    quiet: Quiet_ = False,
-    **settings: Any,
-) -> None:
-    """Closed-loop run; writes trajectory.parquet, kpis.json, scenario.json, report.md and a PNG.
+#: The options ``run`` and ``bound`` share besides the scenario's.
+Resume_ = Annotated[bool, typer.Option(help="continue a stopped run in --out")]
+ScenarioFile_ = Annotated[Path | None, typer.Option(
+    help="scenario file: JSON (e.g. a run's scenario.json) or TOML; the options given "
+         "override its settings")]
+Overwrite_ = Annotated[bool, typer.Option(help="replace a finished or stopped run in --out")]
 
-    Every scenario setting is an option (its name in scenario.json with dashes; docs/architecture.md).
-    Ctrl-C (or SIGTERM) stops it within a step or two, keeps the checkpoint and exits 130
-    (143); ``--resume`` continues it to the result an uninterrupted run gives."""
+
+def _run_one(scenario: Path | None, settings: dict[str, Any], out: Path, *, resume: bool,
+             overwrite: bool, quiet: bool, fixed: dict[str, str] | None = None,
+             check: Any = None) -> Any:
+    """The scenario of the options (``fixed``: settings the command sets itself, which an
+    option may only repeat; ``check(scenario)``: the command's own refusals), run into
+    ``out`` with a progress bar; every bad input a one-line error (exit 2)."""
     from ghmpc.progress import RunProgress
     from ghmpc.scenario import run_scenario
     from ghmpc.scenario.options import given_settings
 
     try:
         given = given_settings(settings)
+        for key, only in (fixed or {}).items():
+            if given.get(key, only) != only:
+                raise ParameterError(f"--{key}", given[key], only,
+                                     f"this command sets --{key} {only}; ghmpc run takes others")
         s = _settings_from_options(scenario, given)
+        if fixed:
+            s = s.replace(**fixed)
+        if check is not None:
+            check(s)
         _check_shape_options(s.greenhouse.shape, given)
         check_out_dir(out)
         _check_run_folder(out, resume=resume, overwrite=overwrite)
@@ -287,15 +292,67 @@ def run(
     try:
         with stop_on_signals(), RunProgress(s.n_steps, kind, s.dt, quiet=quiet,
                                             solver=registry.has_solver(kind)) as bar:
-            res = run_scenario(s, out, resume=resume, progress=bar, on_row=bar.observe,
-                               phase=bar.phase)
+            return run_scenario(s, out, resume=resume, progress=bar, on_row=bar.observe,
+                                phase=bar.phase)
     except RunInterrupted as exc:
         interrupted(exc, out, command_words("--resume", drop=("--overwrite",)))
     except GhmpcError as exc:
         fail(exc)
+
+
+@app.command()
+@with_scenario_options
+def run(
+    out: Annotated[Path, typer.Option(help="output folder")] = Path("results/run"),
+    resume: Resume_ = False,
+    scenario: ScenarioFile_ = None,
+    overwrite: Overwrite_ = False,
+    quiet: Quiet_ = False,
+    **settings: Any,
+) -> None:
+    """Closed-loop run; writes trajectory.parquet, kpis.json, scenario.json, report.md and a PNG.
+
+    Every scenario setting is an option (its name in scenario.json with dashes; docs/architecture.md).
+    Ctrl-C (or SIGTERM) stops it within a step or two, keeps the checkpoint and exits 130
+    (143); ``--resume`` continues it to the result an uninterrupted run gives."""
+    res = _run_one(scenario, settings, out, resume=resume, overwrite=overwrite, quiet=quiet)
     k = res.kpis
     typer.echo(f"total {fmt_money(k['total'])}, limit cost {fmt_money(k['limit_cost'])}, "
                f"net {fmt_money(k['net'])}; report: {out / 'report.md'}")
+
+
+@app.command("bound")
+@with_scenario_options
+def bound_command(
+    out: Annotated[Path, typer.Option(help="output folder")] = Path("results/bound"),
+    resume: Resume_ = False,
+    scenario: ScenarioFile_ = None,
+    overwrite: Overwrite_ = False,
+    quiet: Quiet_ = False,
+    **settings: Any,
+) -> None:
+    """Clairvoyant bound: the whole period as one optimal control problem with the actual
+    weather, prices and carbon intensity known, solved by IPOPT and played back to the plant;
+    writes the files of ``run`` and bound.json (docs/control.md, "The clairvoyant bound").
+
+    The scenario options are those of ``ghmpc run``; the controller is the bound and it knows
+    the actual weather, so ``--controller`` and ``--forecast`` may only name ``bound`` and
+    ``perfect``. Ctrl-C stops it as it stops ``run``; ``--resume`` continues it."""
+    from ghmpc.control.bound import check_intervals
+
+    res = _run_one(scenario, settings, out, resume=resume, overwrite=overwrite, quiet=quiet,
+                   fixed=dict(BOUND_FIXED), check=lambda s: check_intervals(s.n_steps))
+    k = res.kpis
+    record = json.loads((out / "bound.json").read_text(encoding="utf-8"))
+    sv = record["solver"]
+    typer.echo(f"bound: net {fmt_money(k['net'])} (planned "
+               f"{fmt_money(record['planned_net_eur'])}), {sv['solver_status']} after "
+               f"{sv['iterations']} iterations, {sv['solve_wall_s']:,.1f} s, peak memory "
+               f"{sv['peak_rss_mb']:,.0f} MB; report: {out / 'report.md'}")
+
+
+#: The settings ``ghmpc bound`` sets: the bound knows the actual weather.
+BOUND_FIXED: dict[str, str] = {"controller": "bound", "forecast": "perfect"}
 
 
 def _say_fresh(out: Path, resume: bool) -> None:

@@ -189,7 +189,10 @@ class Decision:
 class Controller(Protocol):
     """A feedback controller: ``decide(k, x, forecast) -> Decision``.
 
-    ``horizon`` is how many future stages it needs in the forecast (0 for rules).
+    ``horizon`` is how many future stages it needs in the forecast (0 for rules). A
+    controller with a method ``foresee(plant, n_steps)`` is told the series the plant will
+    live (:class:`~ghmpc.control.closed_loop.Series`) before the first step: the clairvoyant
+    bound (:mod:`ghmpc.control.bound`), which knows the whole period.
     """
 
     name: str

@@ -288,6 +288,9 @@ def run_closed_loop(
                                                   "n_steps": n_steps, "dt": dt,
                                                   "chunk_steps": chunk_steps}, indent=2,
                                                  default=str))
+    foresee = getattr(controller, "foresee", None)
+    if foresee is not None:  # a controller told the plant's own series (the clairvoyant bound)
+        foresee(plant, n_steps)
     t_wall = time.perf_counter()
     rows: list[dict[str, object]] = []
     memory_rows: list[dict[str, object]] = []

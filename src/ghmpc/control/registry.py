@@ -184,6 +184,19 @@ def _mpc_compiled(scenario: Any) -> bool:
     return bool(_mpc_settings(scenario).compiled)
 
 
+def _clairvoyant(scenario: Any, model: Any) -> Controller:
+    from ghmpc.control.bound import ClairvoyantBound
+
+    return ClairvoyantBound(model, economics=scenario.economics, limits=scenario.limits,
+                            dt=scenario.dt, n_steps=scenario.n_steps, jit=scenario.control.jit)
+
+
+def _bound_compiled(scenario: Any) -> bool:
+    from ghmpc.control.bound import bound_settings
+
+    return bool(bound_settings(scenario.dt, scenario.control.jit).compiled)
+
+
 #: The controller of a scenario that names none.
 DEFAULT_CONTROLLER = "nempc"
 
@@ -195,6 +208,10 @@ register(ControllerInfo("nempc", "economic MPC", _economic_mpc, MPCSettings, has
                         scenario_settings=("horizon", "dt", "solver", "transcription",
                                            "objective", "jit"),
                         variants={"money": {"co2_cost": False}}))
+# the clairvoyant bound: one whole-period solve with the plant's own series (docs/control.md)
+register(ControllerInfo("bound", "clairvoyant bound (whole period, perfect knowledge)",
+                        _clairvoyant, prior_step_s=0.02,
+                        compiled=_bound_compiled))
 
 __all__ = ["DEFAULT_CONTROLLER", "ControllerInfo", "Factory", "controllers", "get", "has_solver",
            "labels", "league_names", "names", "prior_step_times", "register", "unregister"]

@@ -69,6 +69,9 @@ def _write_outputs(run: ScenarioRun, out: Path, plot: bool) -> None:
     (out / "scenario.json").write_text(json.dumps(scenario, indent=2))
     s = run.settings
     flat = s.to_dict()
+    bound = _bound_record(run)
+    if bound is not None:
+        (out / "bound.json").write_text(json.dumps(bound, indent=2, default=json_default))
     if plot:
         from ghmpc.plots import plot_trajectory
 
@@ -98,6 +101,8 @@ def _write_outputs(run: ScenarioRun, out: Path, plot: bool) -> None:
         + (f"; calm wind raised to at least {s.wind_floor:g}" if s.wind_floor else ""),
         _areas_line(k.get("meta", {}), s.greenhouse.shape),
         _prices_line(s.economics, k.get("meta", {}).get("loads", {})),
+        "* objective: the KPIs' net over the whole period, every term of it (below, "
+        "\"Clairvoyant bound\")" if bound is not None else
         f"* objective: CO2 cost {'in' if flat['co2_cost'] else 'not in'} it, limit cost "
         f"{'in' if flat['limit_cost'] else 'not in'} it" if ctrl.has_solver else
         f"* controller `{ctrl.name}`, {ctrl.label} (no objective; it is charged the same "
@@ -129,6 +134,7 @@ def _write_outputs(run: ScenarioRun, out: Path, plot: bool) -> None:
         to_markdown(_physical_table(k)),
         "",
         *_plausibility_lines(k.get("plausibility")),
+        *_bound_lines(bound),
         "## Solver",
         "",
         to_markdown(_solver_summary(sv)) if ctrl.has_solver and
@@ -144,6 +150,42 @@ def _write_outputs(run: ScenarioRun, out: Path, plot: bool) -> None:
         lines.append(f"* note: {note}")
     lines += ["", "![trajectory](trajectory.png)", ""] if plot else [""]
     (out / "report.md").write_text("\n".join(lines))
+
+
+def _bound_record(run: ScenarioRun) -> dict[str, Any] | None:
+    """bound.json of a run of the clairvoyant bound (its controller's ``bound`` statistics),
+    or None for any other run."""
+    solved = (run.result.stats or {}).get("bound")
+    if not isinstance(solved, dict):
+        return None
+    from ghmpc.control.bound import bound_record
+    from ghmpc.control.ledger import Ledger
+
+    first = run.result.frame.iloc[0]
+    value = Ledger(run.model, run.settings.economics).crop_value_per_dry_g_m2
+    dry_x0 = sum(float(first[name]) for name in ("x_sdw", "x_nsdw"))
+    offset = value * (dry_x0 - float(run.kpis["physical"]["dry_weight_start_g_m2"]))
+    return bound_record(solved, run.kpis, offset)
+
+
+def _bound_lines(bound: dict[str, Any] | None) -> list[str]:
+    """The report's section on the clairvoyant bound (bound.json), or nothing."""
+    if bound is None:
+        return []
+    sv, grid = bound["solver"], bound["control_grid"]
+    return [
+        "## Clairvoyant bound", "",
+        f"One optimal control problem over the whole period ({grid['intervals']:,} intervals "
+        f"of {grid['dt_s']:g} s; inputs {grid['inputs']}; dynamics {grid['dynamics']}), "
+        f"{bound['knowledge']} known, objective {bound['objective']}. IPOPT (MUMPS): "
+        f"{sv['solver_status']} after {sv['iterations']} iterations, {sv['solve_wall_s']:,.1f} s "
+        f"wall, {sv['solve_cpu_s']:,.1f} s CPU, peak memory {sv['peak_rss_mb']:,.0f} MB; "
+        f"{sv['variables']:,} variables, {sv['constraints']:,} constraints.", "",
+        f"Planned net {fmt_money(bound['planned_net_eur'])}, realised by the plant "
+        f"{fmt_money(bound['net_eur'])} (difference "
+        f"{fmt_money(bound['realised_minus_planned_eur'])}: the collocation against CVODES).",
+        "",
+        f"{bound['how_it_is_a_bound']} {bound['local_optimum']} {bound['solver_energy']}", ""]
 
 
 def _options_text(options: Any, prefix: str = "") -> str:

@@ -168,11 +168,13 @@ def scaled_rhs(model: GreenhouseModel) -> Rhs:
 
 def economic_ocp(model: GreenhouseModel, settings: MPCSettings, economics: Economics,
                  limits: Limits, u_min: tuple[float, ...], u_max: tuple[float, ...],
-                 ledger_class: type[Ledger] = Ledger) -> EconomicOCP:
-    """The economic OCP of ``model`` (see the module docstring)."""
+                 ledger_class: type[Ledger] = Ledger, horizon: int | None = None) -> EconomicOCP:
+    """The economic OCP of ``model`` (see the module docstring) over ``horizon`` intervals
+    (``None``: the settings' horizon; the clairvoyant bound, :mod:`ghmpc.control.bound`, sets
+    the whole period, beyond the MPC's largest horizon)."""
     st, eco, m = settings, economics, model
     n_u = m.n_u  # one input per actuator the model installs
-    n = st.horizon
+    n = st.horizon if horizon is None else int(horizon)
     # fatrop's structure detection wants explicit gap rows and stage-local terms
     structured = st.solver == "fatrop"
     # RK4 (the shooting map, the collocation's first guess) sub-steps to the model's stable

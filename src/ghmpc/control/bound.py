@@ -1,0 +1,364 @@
+"""The clairvoyant bound (docs/control.md, "The clairvoyant bound"): the whole period as one
+optimal control problem with perfect knowledge of the weather, the prices and the carbon
+intensity, solved once by IPOPT (MUMPS) and played back to the plant.
+
+The problem is the economic MPC's (:func:`~ghmpc.control.nmpc.problem.economic_ocp`: the
+ledger's stage terms on the model's Radau collocation over every interval of ``dt``) with
+the whole period as its horizon and the KPIs' net as its objective:
+
+* every ledger term that the KPIs' net counts: crop increment, energy, the social cost of the
+  emissions and the limit cost, whatever the scenario's objective switches (``co2_cost``,
+  ``limit_cost``) and model variant (the real ``dt`` priced, never the reference's 300 s);
+* no terminal value (the KPIs value the crop standing at the end, which the increments
+  already add up to), no move penalty and no quadratic slack term, so the objective is the
+  ledger's alone;
+* the input bounds of the plant and the CO2 dosing stop, no rate limit.
+
+:class:`ClairvoyantBound` is a controller (``bound`` in :mod:`ghmpc.control.registry`): the
+closed loop hands it the plant's own series before the first step (:meth:`foresee`), it solves
+at step 0 from the measured state and then applies its plan interval by interval, so the plant
+simulated at ``dt`` by the normal closed loop makes the trajectory and the normal ledger scores
+it. Its solve is an offline computation, not a controller's: its CPU time is not charged as
+solver electricity (each decision's ``cpu_time_s`` is 0; the time is in :attr:`solution`).
+
+How it is a bound: a causal controller on the same plant, input grid and bounds can earn at
+most the clairvoyant optimum. The plan played back is a feasible input sequence, so its
+realised net is at most that optimum: it estimates the bound from below, as a local optimum of
+a nonconvex problem whose dynamics are the collocation of the plant's ODE (the realised and
+the planned net differ by the discretisation error, recorded).
+"""
+
+from __future__ import annotations
+
+import logging
+import resource
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from ghmpc.control.base import Decision, Economics, Forecast, Limits
+from ghmpc.control.closed_loop import Series
+from ghmpc.control.nmpc.problem import EconomicOCP, economic_ocp
+from ghmpc.control.nmpc.settings import MPCSettings
+from ghmpc.control.scaling import SCALING
+from ghmpc.errors import GhmpcError, ParameterError
+from ghmpc.model.model import GreenhouseModel
+from ghmpc.ocp.solvers import IpoptOptions, nlpsol
+
+log = logging.getLogger(__name__)
+
+#: Most intervals one bound solves: 20 days at 120 s. A 15-day solve at 120 s (10,800
+#: intervals) peaks at the memory stated in docs/control.md ("The clairvoyant bound").
+MAX_INTERVALS = 14_400
+#: IPOPT's iteration cap for the whole-period problem.
+MAX_ITER = 1000
+#: The planned terms of each interval, in the order of :attr:`BoundSolution.terms` columns.
+TERMS = ("crop", "energy", "emissions", "limit_cost")
+
+
+#: How the realised net is a bound, for bound.json and the report.
+HOW_A_BOUND = (
+    "A causal controller on the same plant, input grid (one input per interval of dt, held "
+    "over it) and input bounds earns at most the clairvoyant optimum of the whole period. "
+    "This plan is one feasible input sequence of that problem: a local optimum, found by "
+    "IPOPT, of a nonconvex NLP whose dynamics are the Radau collocation of the plant's ODE. "
+    "Played back to the plant, its realised net is therefore at most the optimum: an "
+    "estimate of the bound from below. A controller whose net exceeded it would show that "
+    "the optimum found is not the global one.")
+#: Why the bound's CPU time is not charged, for bound.json and the report.
+SOLVER_ENERGY = (
+    "The bound's solve is an offline computation, not a controller's: its CPU time is not "
+    "charged as solver electricity (each step's cpu_time_s is 0, so energy_solver is 0); "
+    "every controller it is compared with pays its own, so the comparison favours none.")
+
+
+def bound_settings(dt: float, jit: bool | None = None, tol: float = 1e-6) -> MPCSettings:
+    """The settings of the bound's OCP: IPOPT on Radau collocation at ``dt``, the ledger's
+    objective alone (no terminal value, move penalty or slack quadratic)."""
+    return MPCSettings(horizon=1, dt=dt, solver="ipopt", transcription="collocation",
+                       objective="increment", terminal_tail_s=0.0, move_penalty=0.0,
+                       slack_quadratic=0.0, tol=tol, max_iter=MAX_ITER, jit=jit)
+
+
+def bound_economics(economics: Economics) -> Economics:
+    """The economics of the bound's objective: every term of the KPIs' net."""
+    return replace(economics, co2_in_objective=True, limit_cost_in_objective=True)
+
+
+def peak_rss_mb() -> float:
+    """Peak resident memory of this process so far. [MB]"""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+@dataclass
+class BoundSolution:
+    """The bound's plan and how it was found."""
+
+    #: (n, n_u) inputs of the plan [%]
+    u: np.ndarray
+    #: (n, 4) the plan's ledger terms per interval [EUR], :data:`TERMS` order
+    terms: np.ndarray
+    #: the OCP's objective value: minus the plan's net [EUR]
+    objective: float
+    status: str
+    iterations: int
+    wall_s: float
+    cpu_s: float
+    build_s: float
+    peak_rss_mb: float
+    n_variables: int
+    n_constraints: int
+    derivatives: str
+    primal_infeasibility: float = float("nan")
+    #: the process's peak resident memory before the solve [MB]
+    rss_before_mb: float = float("nan")
+
+    @property
+    def planned_net(self) -> float:
+        """The plan's net as the OCP predicts it (the crop as increments from the initial
+        state). [EUR]"""
+        return float(self.terms.sum())
+
+    @property
+    def converged(self) -> bool:
+        return self.status == "Solve_Succeeded"
+
+    def describe(self) -> dict[str, Any]:
+        return {"objective_eur": self.objective, "planned_net_eur": self.planned_net,
+                "solver_status": self.status, "converged": self.converged,
+                "iterations": self.iterations, "solve_wall_s": self.wall_s,
+                "solve_cpu_s": self.cpu_s, "build_s": self.build_s,
+                "peak_rss_mb": self.peak_rss_mb, "rss_before_solve_mb": self.rss_before_mb,
+                "variables": self.n_variables,
+                "constraints": self.n_constraints, "derivatives": self.derivatives,
+                "primal_infeasibility": self.primal_infeasibility,
+                **{f"planned_{k}_eur": float(self.terms[:, j].sum())
+                   for j, k in enumerate(TERMS)}}
+
+    # a checkpoint holds arrays only (closed_loop._save_checkpoint)
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        scalars = np.array([self.objective, self.iterations, self.wall_s, self.cpu_s,
+                            self.build_s, self.peak_rss_mb, self.n_variables,
+                            self.n_constraints, self.primal_infeasibility, self.rss_before_mb])
+        return {"u": self.u, "terms": self.terms, "scalars": scalars,
+                "status": np.array(self.status), "derivatives": np.array(self.derivatives)}
+
+    @classmethod
+    def from_arrays(cls, a: dict[str, np.ndarray]) -> BoundSolution:
+        sc = np.asarray(a["scalars"], float)
+        return cls(u=np.asarray(a["u"], float), terms=np.asarray(a["terms"], float),
+                   objective=float(sc[0]), status=str(a["status"]), iterations=int(sc[1]),
+                   wall_s=float(sc[2]), cpu_s=float(sc[3]), build_s=float(sc[4]),
+                   peak_rss_mb=float(sc[5]), n_variables=int(sc[6]),
+                   n_constraints=int(sc[7]), derivatives=str(a["derivatives"]),
+                   primal_infeasibility=float(sc[8]), rss_before_mb=float(sc[9]))
+
+
+def bound_record(solved: dict[str, Any], kpis: dict[str, Any], crop_offset_eur: float
+                 ) -> dict[str, Any]:
+    """bound.json: the solve (``solved``, :attr:`ClairvoyantBound.stats` ``bound``), its
+    control grid, the realised net of the run ``kpis`` against the plan's and how it is a
+    bound. ``crop_offset_eur``: the value of the crop at the initial state less that of the
+    seedlings bought, which the KPIs count and the plan's increments do not. [EUR]"""
+    predicted = float(solved["planned_net_eur"]) + crop_offset_eur
+    realised = float(kpis["net"])
+    dt = float(solved["dt_s"])
+    return {
+        "net_eur": realised,
+        "objective_eur": float(solved["objective_eur"]),
+        "planned_net_eur": predicted,
+        "realised_minus_planned_eur": realised - predicted,
+        "realised_minus_planned_rel": (realised - predicted) / max(abs(predicted), 1.0),
+        "solver": {k: solved[k] for k in (
+            "solver_status", "converged", "iterations", "solve_wall_s", "solve_cpu_s",
+            "build_s", "peak_rss_mb", "rss_before_solve_mb", "variables", "constraints", "derivatives",
+            "primal_infeasibility")},
+        "planned_terms_eur": {k: float(solved[f"planned_{k}_eur"]) for k in TERMS},
+        "control_grid": {
+            "dt_s": dt, "intervals": int(solved["intervals"]),
+            "hours": int(solved["intervals"]) * dt / 3600.0,
+            "inputs": "one per interval of dt, held over it (the plant's own grid)",
+            "dynamics": "Radau IIA collocation, degree 3, one element per interval (the "
+                        "economic MPC's transcription); the plant integrates the same ODE "
+                        "with CVODES"},
+        "objective": "the KPIs' net: crop increment, energy, the social cost of the "
+                     "emissions and the limit cost, from the ledger (no terminal value, no "
+                     "move or slack penalty)",
+        "knowledge": "the actual weather, prices and carbon intensity of the whole period",
+        "how_it_is_a_bound": HOW_A_BOUND,
+        "solver_energy": SOLVER_ENERGY,
+        "local_optimum": "IPOPT finds a local optimum of a nonconvex problem; another start "
+                         "may find a better one.",
+    }
+
+
+def check_intervals(n: int) -> int:
+    """``n`` if the bound solves that many intervals, else a :class:`ParameterError`."""
+    if not isinstance(n, int | np.integer) or not 1 <= n <= MAX_INTERVALS:
+        raise ParameterError("bound intervals", n, f"1 to {MAX_INTERVALS} intervals of dt",
+                             "the whole-period problem of a longer run does not fit this "
+                             "machine's budget; shorten --days or raise --dt")
+    return int(n)
+
+
+def _derivatives(ocp: EconomicOCP, compiled: bool) -> tuple[dict[str, Any], str]:
+    """``nlpsol`` options with the stage-wise derivatives (compiled when ``compiled``), or
+    the expanded problem's when they are not compiled (faster interpreted, measured for the
+    MPC)."""
+    if compiled:
+        fns, how = ocp.horizon.stagewise_derivatives(ocp.stage, None, True, name="bound_stage")
+        if not how.startswith("stage-wise, interpreted"):
+            return {"expand": False, **fns}, how
+        log.warning("bound derivatives: %s; using the expanded SX derivatives", how)
+    return {"expand": True}, "expanded SX, interpreted"
+
+
+def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt: float,
+                x0: np.ndarray, series: Series, n: int, *, jit: bool | None = None,
+                u_prev: np.ndarray | None = None, verbose: bool = False,
+                ipopt: dict[str, object] | None = None) -> BoundSolution:
+    """The clairvoyant plan of ``n`` intervals of ``dt`` from the physical state ``x0`` over
+    the first ``n + 1`` rows of ``series`` (see the module docstring); ``ipopt``: further
+    IPOPT options by name."""
+    n = check_intervals(n)
+    if len(series.times) < n + 1:
+        raise ParameterError("bound series rows", len(series.times), f">= {n + 1}")
+    t0 = time.perf_counter()
+    st = bound_settings(dt, jit)
+    lower, upper = model.input_bounds
+    u_min, u_max = tuple(lower), tuple(100.0 for _ in upper)
+    ocp = economic_ocp(model, st, bound_economics(economics), limits, u_min, u_max,
+                       horizon=n)
+    # the terminal function is the zero tail's: left out of the problem
+    nlp = {**ocp.nlp, "f": ocp.horizon.plain(ocp.stage, None)["f"]}
+    opts, how = _derivatives(ocp, st.compiled)
+    backend = IpoptOptions(print_level=5 if verbose else 0, tol=st.tol, max_iter=st.max_iter,
+                           acceptable_tol=1e-4, acceptable_iter=5, mu_strategy="monotone",
+                           mumps_permuting_scaling=0, mumps_scaling=0,
+                           extra={**({"print_timing_statistics": "yes"} if verbose else {}),
+                                  **(ipopt or {})})
+    solver = nlpsol("bound", nlp, {"print_time": False, **opts}, backend)
+    fc = Forecast(series.disturbances[: n + 1], series.price[: n + 1],
+                  series.carbon_intensity[: n + 1], series.window(0, n + 1))
+    v_prev = np.zeros(model.n_u) if u_prev is None else np.asarray(u_prev, float)
+    z0 = ocp.state_variable(SCALING.to_scaled(np.asarray(x0, float)), v_prev / 100.0)
+    D = np.asarray(fc.disturbances, float)
+    signals = ocp.params.signals
+    S = signals.pack({name: fc.signal(name) for name in signals.names}, n)
+    p = ocp.params.pack(z0, D.T, S, v_prev / 100.0)
+    if not np.all(np.isfinite(p)):
+        raise ParameterError("bound inputs", "NaN in the series or the initial state",
+                             "finite weather, prices, carbon intensity and state")
+    lay = ocp.layout
+    lbw, ubw = ocp.lbw.copy(), ocp.ubw.copy()
+    lbw[lay.z(0)] = z0
+    ubw[lay.z(0)] = z0
+    guess = ocp.initial_guess(z0, D, v_prev)
+    build_s = time.perf_counter() - t0
+    rss_before = peak_rss_mb()
+    t_wall, t_cpu = time.perf_counter(), time.process_time()
+    sol = solver(x0=guess, p=p, lbx=lbw, ubx=ubw, lbg=ocp.lbg, ubg=ocp.ubg)
+    wall, cpu = time.perf_counter() - t_wall, time.process_time() - t_cpu
+    stats = solver.stats()
+    status = str(stats.get("return_status", "unknown"))
+    w = np.array(sol["x"]).ravel()
+    if not np.all(np.isfinite(w)):
+        raise GhmpcError(f"the bound's solve ended with non-finite values ({status})")
+    g = np.array(sol["g"]).ravel()
+    viol = float(max(np.max(np.maximum(ocp.lbg - g, 0.0), initial=0.0),
+                     np.max(np.maximum(g - ocp.ubg, 0.0), initial=0.0)))
+    u = np.vstack([w[lay.w(k)][: model.n_u] * 100.0 for k in range(n)])
+    u = np.clip(u, u_min, u_max)
+    u[:, ocp.inactive] = 0.0
+    Z = np.column_stack([w[lay.z(k)] for k in range(n)])
+    Wk = np.column_stack([w[lay.w(k)] for k in range(n)])
+    Zn = np.column_stack([w[lay.z(k + 1)] for k in range(n)])
+    res = ocp.stage_terms.map(n)(Z, Wk, Zn, D[:n].T, S)
+    terms = np.column_stack([np.array(res[j]).ravel() for j in range(len(TERMS))])
+    iters = int(stats.get("iter_count", 0))
+    log.debug("bound solver times: %s", {k: round(v, 2) for k, v in stats.items()
+                                         if k.startswith("t_wall") and v > 0.1})
+    log.info("bound: %s after %d iterations, %.1f s, planned net %.2f EUR", status, iters,
+             wall, terms.sum())
+    return BoundSolution(u=u, terms=terms, objective=float(sol["f"]), status=status,
+                         iterations=iters, wall_s=wall, cpu_s=cpu, build_s=build_s,
+                         peak_rss_mb=peak_rss_mb(), rss_before_mb=rss_before,
+                         n_variables=lay.size,
+                         n_constraints=int(ocp.ng), derivatives=how,
+                         primal_infeasibility=viol)
+
+
+@dataclass
+class ClairvoyantBound:
+    """The bound as a controller (implements :class:`ghmpc.control.base.Controller`): the
+    closed loop gives it the plant's series (:meth:`foresee`); at step 0 it solves the whole
+    period (:func:`solve_bound`), then applies its plan."""
+
+    model: GreenhouseModel
+    economics: Economics = field(default_factory=Economics)
+    limits: Limits = field(default_factory=Limits)
+    dt: float = 120.0
+    n_steps: int = 1
+    jit: bool | None = None
+    name: str = "bound"
+    #: the closed loop's forecast is not used: the plant's series comes by :meth:`foresee`
+    horizon: int = 0
+    solution: BoundSolution | None = None
+    derivatives: str = "IPOPT (MUMPS), one whole-period solve"
+
+    def __post_init__(self) -> None:
+        check_intervals(self.n_steps)
+        self._series: Series | None = None
+
+    def foresee(self, plant: Series, n_steps: int) -> None:
+        """The series the plant will live, before the first step (perfect knowledge)."""
+        if n_steps != self.n_steps:
+            raise ParameterError("bound steps", n_steps, f"{self.n_steps}, the scenario's")
+        self._series = plant
+
+    def reset(self, x0: np.ndarray, u_prev: np.ndarray) -> None:
+        self.solution = None
+        self._u_prev = np.asarray(u_prev, float).copy()
+
+    def decide(self, k: int, x: np.ndarray, forecast: Forecast) -> Decision:
+        wall = 0.0
+        if self.solution is None:
+            if k != 0 or self._series is None:
+                raise GhmpcError("the bound plans at step 0 from the whole period's series "
+                                 "(the closed loop's foresee); it has no plan at step "
+                                 f"{k}")
+            self.solution = solve_bound(self.model, self.economics, self.limits, self.dt, x,
+                                        self._series, self.n_steps, jit=self.jit,
+                                        u_prev=self._u_prev)
+            self.derivatives = f"IPOPT (MUMPS), one whole-period solve; {self.solution.derivatives}"
+            wall = self.solution.wall_s
+        sol = self.solution
+        info = {f"plan_{t}_eur": float(sol.terms[k, j]) for j, t in enumerate(TERMS)}
+        info["plan_profit_eur"] = float(sol.terms[k].sum())
+        first = k == 0
+        # the offline solve is not charged as solver electricity: cpu_time_s 0
+        return Decision(u=sol.u[k].copy(), status=sol.status if first else "plan",
+                        converged=sol.converged, solve_time_s=wall, cpu_time_s=0.0,
+                        iterations=sol.iterations if first else 0, info=info)
+
+    @property
+    def stats(self) -> dict[str, Any]:
+        """``{"bound": BoundSolution.describe()}`` once solved (the run writes bound.json)."""
+        if self.solution is None:
+            return {}
+        return {"bound": {**self.solution.describe(), "dt_s": self.dt,
+                          "intervals": self.n_steps}}
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        return {} if self.solution is None else self.solution.to_arrays()
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        if state:
+            self.solution = BoundSolution.from_arrays(state)
+
+
+__all__ = ["BoundSolution", "ClairvoyantBound", "HOW_A_BOUND", "MAX_INTERVALS", "SOLVER_ENERGY",
+           "TERMS", "bound_economics", "bound_record", "bound_settings", "check_intervals",
+           "peak_rss_mb", "solve_bound"]
