@@ -403,15 +403,23 @@ def _league_plan(base: Any, controllers: str, kinds: list[str]) -> dict[str, Any
     plan: dict[str, Any] = {}
     for kind in kinds:
         for name in names:
-            col = league_column(name, kind)
-            if col in plan:
-                raise ParameterError("--controllers", controllers, "each controller once",
-                                     f"{col!r} is named twice")
             if name not in choices:
                 raise ParameterError("--controllers", name, f"names from {', '.join(choices)}")
             ctrl, flat = choices[name]
+            if ctrl == registry.BOUND:  # it knows the actual weather: one column, any kinds
+                if kind != kinds[0]:
+                    continue
+                from ghmpc.control.bound import check_intervals
+
+                check_intervals(base.n_steps)
+                col, seen = name, "perfect"
+            else:
+                col, seen = league_column(name, kind), kind
+            if col in plan:
+                raise ParameterError("--controllers", controllers, "each controller once",
+                                     f"{col!r} is named twice")
             plan[col] = base.replace(**{"co2_cost": True, **flat}, controller=ctrl,
-                                     forecast=kind)
+                                     forecast=seen)
     return plan
 
 
@@ -419,7 +427,9 @@ def _league_plan(base: Any, controllers: str, kinds: list[str]) -> dict[str, Any
 @with_options([p for p in scenario_parameters(LEAGUE_DEFAULTS) if p.name not in LEAGUE_OWN])
 def league(
     controllers: Annotated[str, typer.Option(
-        help="comma-separated: " + ",".join(league_choices()))] = "none,rule,nempc",
+        help="comma-separated: " + ",".join(league_choices()) + "; with bound and none the "
+             "league shows each controller's share of the bound's gain over none")
+                           ] = "none,rule,nempc",
     out: Annotated[Path, typer.Option(help="output folder")] = Path("results/league"),
     resume: Annotated[bool, typer.Option(help="continue stopped runs in --out (finished ones are rebuilt from their checkpoint)")] = False,
     quiet: Quiet_ = False,

@@ -199,9 +199,14 @@ def _bound_compiled(scenario: Any) -> bool:
 
 #: The controller of a scenario that names none.
 DEFAULT_CONTROLLER = "nempc"
+#: The controller that applies nothing: the league's zero of a controller's gain.
+NO_CONTROL = "none"
+#: The clairvoyant bound (:mod:`ghmpc.control.bound`): it knows the whole period, so its
+#: league column runs once, on the actual weather, and scales every column's gain.
+BOUND = "bound"
 
 # prior step times measured on 2 cores (docs/app.md, docs/deploy.md)
-register(ControllerInfo("none", "everything off", _no_control, prior_step_s=0.002))
+register(ControllerInfo(NO_CONTROL, "everything off", _no_control, prior_step_s=0.002))
 register(ControllerInfo("rule", "grower's rules", _rule_based, RuleSettings, prior_step_s=0.004))
 register(ControllerInfo("nempc", "economic MPC", _economic_mpc, MPCSettings, has_solver=True,
                         prior_step_s=0.1, compiled=_mpc_compiled,
@@ -209,9 +214,9 @@ register(ControllerInfo("nempc", "economic MPC", _economic_mpc, MPCSettings, has
                                            "objective", "jit"),
                         variants={"money": {"co2_cost": False}}))
 # the clairvoyant bound: one whole-period solve with the plant's own series (docs/control.md)
-register(ControllerInfo("bound", "clairvoyant bound (whole period, perfect knowledge)",
+register(ControllerInfo(BOUND, "clairvoyant bound (whole period, perfect knowledge)",
                         _clairvoyant, prior_step_s=0.02,
                         compiled=_bound_compiled))
 
-__all__ = ["DEFAULT_CONTROLLER", "ControllerInfo", "Factory", "controllers", "get", "has_solver",
+__all__ = ["BOUND", "DEFAULT_CONTROLLER", "NO_CONTROL", "ControllerInfo", "Factory", "controllers", "get", "has_solver",
            "labels", "league_names", "names", "prior_step_times", "register", "unregister"]

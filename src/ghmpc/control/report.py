@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ghmpc.control import registry
 from ghmpc.control.base import LIMIT_KEYS, limit_price_unit
 from ghmpc.control.kpi import DEGREE_HOUR_UNITS, SOLVER_LOAD
 from ghmpc.control.plausibility import outside_summary
@@ -190,11 +191,42 @@ def _cell(label: str, v: float) -> str:
     return _PHYSICAL_FORMAT.get(unit, lambda x, _u: fmt_number(x, "", 1))(v, "")
 
 
+#: The league's row of :func:`bound_shares`.
+SHARE_LABEL = "Share of the bound's gain over no control [%]"
+
+
+def bound_shares(runs: Mapping[str, Mapping[str, Any]]) -> dict[str, float] | None:
+    """Each column's share of the clairvoyant bound's gain over no control,
+    ``(net - net_none) / (net_bound - net_none)``, by the controller each run names
+    (``meta.controller``: :data:`~ghmpc.control.registry.BOUND` and
+    :data:`~ghmpc.control.registry.NO_CONTROL`); None unless the league has both. NaN
+    everywhere when the bound gains nothing over no control (the share is then undefined)."""
+    def column_of(name: str) -> str | None:
+        return next((c for c, k in runs.items()
+                     if k.get("meta", {}).get("controller") == name), None)
+
+    bound, zero = column_of(registry.BOUND), column_of(registry.NO_CONTROL)
+    if bound is None or zero is None:
+        return None
+    net0 = float(runs[zero]["net"])
+    gain = float(runs[bound]["net"]) - net0
+    return {c: (float(k["net"]) - net0) / gain if gain > 0 else math.nan
+            for c, k in runs.items()}
+
+
 def league_cells(runs: Mapping[str, Mapping[str, Any]], *, physical: bool = True
                  ) -> pd.DataFrame:
     """:func:`league_table` as text: every row label with its unit (``[EUR]`` for the money
-    rows), numbers by the rule of :mod:`ghmpc.format`; for ``league.md`` and the terminal."""
+    rows), numbers by the rule of :mod:`ghmpc.format`, and with a bound and no control
+    among the columns the share of the bound's gain (:func:`bound_shares`) after the net;
+    for ``league.md`` and the terminal."""
     df = league_table(runs, physical=physical)
+    shares = bound_shares(runs)
+    if shares is not None:
+        at = list(df.index).index(dict(SUMMARY_ROWS)["net"]) + 1
+        row = pd.DataFrame({c: [100.0 * shares[c]] for c in df.columns},
+                           index=pd.Index([SHARE_LABEL]))
+        df = pd.concat([df.iloc[:at], row, df.iloc[at:]])
     labels = [lab if lab.endswith("]") else f"{lab} [EUR]" for lab in df.index]
     return pd.DataFrame({c: [_cell(lab, v) for lab, v in zip(labels, df[c], strict=True)]
                          for c in df.columns}, index=pd.Index(labels, name="KPI (over the run)"))
@@ -226,8 +258,13 @@ def league_report(runs: Mapping[str, Mapping[str, Any]], *, days: float, start: 
         "CO2 rows included; *Money without the CO2 rows* is what a controller that ignores that "
         "cost (nempc-money) optimises; *Limit cost* prices the degree-hours outside the limits; "
         "*Net* = total + limit cost is what the economic MPC maximises. Energy, emissions, "
-        "hours and degree-hours outside each limit follow.\n\n"
-        f"{to_markdown(cells, right=True)}\n"
+        "hours and degree-hours outside each limit follow."
+        + (f" *{SHARE_LABEL[:-4]}* = (net − net of none) / (net of the bound − net of none): "
+           "the share of what the clairvoyant bound gains over no control that each "
+           "controller gains (the bound's net is a feasible plan's, an estimate of the best "
+           "possible from below; docs/control.md, \"The clairvoyant bound\")."
+           if bound_shares(runs) is not None else "")
+        + f"\n\n{to_markdown(cells, right=True)}\n"
         "Figures outside their plausibility envelope (docs/kpis.md, \"Plausibility\"; each "
         "run's report lists them all):\n\n"
         + "".join(f"* {n}: {outside_summary(k.get('plausibility'))}\n" for n, k in runs.items())
@@ -236,7 +273,8 @@ def league_report(runs: Mapping[str, Mapping[str, Any]], *, days: float, start: 
 
 
 __all__ = [
-    "KNOWN_SPECS", "PHYSICAL_ROWS", "ROW_LABELS", "SUMMARY_ROWS", "kpi_table", "league_cells",
+    "KNOWN_SPECS", "PHYSICAL_ROWS", "ROW_LABELS", "SHARE_LABEL", "SUMMARY_ROWS", "bound_shares",
+    "kpi_table", "league_cells",
     "league_report", "league_table", "limits_table", "row_labels_of", "summary_values",
     "to_markdown",
 ]
