@@ -1,0 +1,127 @@
+"""The clairvoyant bound (ghmpc.control.bound, ``ghmpc bound``): it is a bound on every
+controller of the same short scenario, the plant realises what its plan promised, its command
+writes the run's files and bound.json, and the league scales each controller by it."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from ghmpc.cli import app
+from ghmpc.control.bound import MAX_INTERVALS
+from ghmpc.control.report import SHARE_LABEL, bound_shares
+from ghmpc.scenario.run import run_scenario
+from ghmpc.scenario.settings import RunSettings
+
+runner = CliRunner()
+#: Six daylight hours at 300 s (72 intervals), the MPC at N = 12: a short league.
+COMMON = dict(days=0.25, dt=300.0, horizon=12, offline=True, start="2024-10-11T06:00:00Z")
+#: How close the plant's realised net is to the plan's [EUR]: the plan's dynamics are the
+#: Radau collocation at 300 s, the plant's CVODES.
+PLAYBACK_TOL_EUR = 1e-3
+SHORT = ["--days", "0.05", "--dt", "300", "--offline"]
+
+
+@pytest.fixture(scope="module")
+def league():
+    return {c: run_scenario(RunSettings(controller=c, **COMMON))
+            for c in ("none", "rule", "nempc", "bound")}
+
+
+def test_no_controller_earns_more_than_the_bound(league):
+    nets = {c: r.kpis["net"] for c, r in league.items()}
+    for c in ("none", "rule", "nempc"):
+        assert nets["bound"] >= nets[c], nets
+
+
+def test_the_plant_realises_the_plan(league):
+    """The played-back trajectory's net is the OCP's objective: the plan's dynamics are the
+    plant's discretised, its objective the ledger's (no terminal value, no penalties)."""
+    run = league["bound"]
+    solved = run.result.stats["bound"]
+    assert solved["converged"], solved["solver_status"]
+    assert solved["planned_net_eur"] == pytest.approx(-solved["objective_eur"], abs=1e-9)
+    # the seedlings are the spun-up crop (the crop does not grow in the spin-up)
+    seed = run.kpis["physical"]["dry_weight_start_g_m2"]
+    first = run.result.frame.iloc[0]
+    assert first["x_sdw"] + first["x_nsdw"] == pytest.approx(seed, rel=1e-12)
+    assert abs(run.kpis["net"] - solved["planned_net_eur"]) <= PLAYBACK_TOL_EUR
+    # interval by interval too: the plan's terms of each step against the realised ledger
+    plan = run.result.frame["plan_profit_eur"].to_numpy()[:-1]
+    assert np.isfinite(plan).all()
+    assert plan.sum() == pytest.approx(solved["planned_net_eur"], abs=1e-9)
+
+
+def test_the_bound_is_not_charged_its_solve(league):
+    run = league["bound"]
+    assert run.kpis["eur"]["energy_solver"] == 0.0
+    assert run.result.stats["bound"]["solve_cpu_s"] > 0
+    assert league["nempc"].kpis["eur"]["energy_solver"] < 0
+
+
+def test_the_league_share_of_the_bound_gain(league):
+    runs = {c: r.kpis for c, r in league.items()}
+    shares = bound_shares(runs)
+    assert shares is not None
+    assert shares["none"] == 0.0 and shares["bound"] == 1.0
+    gain = runs["bound"]["net"] - runs["none"]["net"]
+    assert shares["nempc"] == pytest.approx((runs["nempc"]["net"] - runs["none"]["net"]) / gain)
+    assert bound_shares({c: runs[c] for c in ("none", "nempc")}) is None
+    # a bound that gains nothing leaves the share undefined
+    flat = {**runs, "bound": {**runs["bound"], "net": runs["none"]["net"]}}
+    assert all(math.isnan(v) for v in bound_shares(flat).values())
+
+
+def test_ghmpc_bound_writes_its_files(tmp_path):
+    out = tmp_path / "bound"
+    res = runner.invoke(app, ["bound", *SHORT, "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    for name in ("trajectory.parquet", "kpis.json", "scenario.json", "report.md",
+                 "trajectory.png", "bound.json"):
+        assert (out / name).is_file(), name
+    record = json.loads((out / "bound.json").read_text())
+    kpis = json.loads((out / "kpis.json").read_text())
+    assert record["net_eur"] == kpis["net"]
+    assert record["control_grid"]["intervals"] == round(0.05 * 86400 / 300)
+    assert record["control_grid"]["dt_s"] == 300.0
+    for key in ("solver_status", "iterations", "solve_wall_s", "solve_cpu_s", "peak_rss_mb"):
+        assert key in record["solver"], key
+    assert "how_it_is_a_bound" in record and "solver_energy" in record
+    assert json.loads((out / "scenario.json").read_text())["controller"] == "bound"
+    assert "## Clairvoyant bound" in (out / "report.md").read_text()
+    # a finished run is kept unless --overwrite, as for ghmpc run
+    again = runner.invoke(app, ["bound", *SHORT, "--out", str(out)])
+    assert again.exit_code == 2 and "--overwrite" in again.output
+
+
+def test_the_league_runs_the_bound_once(tmp_path):
+    out = tmp_path / "league"
+    res = runner.invoke(app, ["league", "--controllers", "none,bound", "--forecast",
+                              "perfect,persistence", *SHORT, "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert (out / "bound" / "bound.json").is_file()
+    assert not (out / "bound-persistence").exists()
+    assert SHARE_LABEL in (out / "league.md").read_text()
+
+
+@pytest.mark.parametrize("args, word", [
+    (["--days", str(MAX_INTERVALS * 120 / 86400 + 1), "--dt", "120"], "intervals"),
+    (["--days", "0.05", "--controller", "nempc"], "--controller"),
+    (["--days", "0.05", "--forecast", "noisy"], "--forecast"),
+])
+def test_bad_input_is_one_line_exit_2(tmp_path, args, word):
+    res = runner.invoke(app, ["bound", *args, "--offline", "--out", str(tmp_path / "b")])
+    assert res.exit_code == 2, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and word in lines[0], res.output
+    assert not (tmp_path / "b").exists()
+
+
+def test_a_league_with_a_bound_too_long_is_refused(tmp_path):
+    res = runner.invoke(app, ["league", "--controllers", "none,bound", "--days",
+                              str(MAX_INTERVALS * 120 / 86400 + 1), "--out", str(tmp_path)])
+    assert res.exit_code == 2 and "intervals" in res.output, res.output
