@@ -96,6 +96,25 @@ def test_ghmpc_bound_writes_its_files(tmp_path):
     # a finished run is kept unless --overwrite, as for ghmpc run
     again = runner.invoke(app, ["bound", *SHORT, "--out", str(out)])
     assert again.exit_code == 2 and "--overwrite" in again.output
+    # --resume rebuilds the results from the checkpoint, which holds the plan: no new solve
+    resumed = runner.invoke(app, ["bound", *SHORT, "--out", str(out), "--resume"])
+    assert resumed.exit_code == 0, resumed.output
+    assert json.loads((out / "bound.json").read_text()) == record
+
+
+def test_a_signal_stops_the_solve_at_the_next_iteration(monkeypatch):
+    """A stop requested during the whole-period solve ends IPOPT at its next iteration (the
+    closed loop then stops the run, ghmpc.interrupt), not when the solve is done."""
+    from ghmpc import interrupt
+    from ghmpc.control.bound import solve_bound
+    from ghmpc.scenario.build import prepare_scenario
+
+    s = RunSettings(days=0.05, dt=300.0, offline=True)
+    inputs = prepare_scenario(s)
+    monkeypatch.setattr(interrupt, "requested", lambda: 2)
+    sol = solve_bound(inputs.model, s.economics, s.limits, s.dt, inputs.x0, inputs.series,
+                      s.n_steps)
+    assert sol.status == "User_Requested_Stop" and sol.iterations <= 1
 
 
 def test_the_league_runs_the_bound_once(tmp_path):

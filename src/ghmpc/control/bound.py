@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from ghmpc import interrupt
 from ghmpc.control.base import Decision, Economics, Forecast, Limits
 from ghmpc.control.closed_loop import Series
 from ghmpc.control.nmpc.problem import EconomicOCP, economic_ocp
@@ -46,6 +47,7 @@ from ghmpc.control.scaling import SCALING
 from ghmpc.errors import GhmpcError, ParameterError
 from ghmpc.model.model import GreenhouseModel
 from ghmpc.ocp.solvers import IpoptOptions, nlpsol
+from ghmpc.ocp.watch import StopWhen
 
 log = logging.getLogger(__name__)
 
@@ -239,7 +241,11 @@ def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt
                            mumps_permuting_scaling=0, mumps_scaling=0,
                            extra={**({"print_timing_statistics": "yes"} if verbose else {}),
                                   **(ipopt or {})})
-    solver = nlpsol("bound", nlp, {"print_time": False, **opts}, backend)
+    # a signal stops the solve at IPOPT's next iteration, and the closed loop then stops the
+    # run (ghmpc.interrupt): a long solve is not waited for
+    stop = StopWhen(ocp.layout.size, ocp.ng, ocp.params.size, interrupt.requested)
+    solver = nlpsol("bound", nlp, {"print_time": False, "iteration_callback": stop, **opts},
+                    backend)
     fc = Forecast(series.disturbances[: n + 1], series.price[: n + 1],
                   series.carbon_intensity[: n + 1], series.window(0, n + 1))
     v_prev = np.zeros(model.n_u) if u_prev is None else np.asarray(u_prev, float)

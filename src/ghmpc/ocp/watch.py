@@ -16,7 +16,7 @@ apart from the converged steps, instead of the last iterate or the shifted previ
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import casadi as ca
@@ -32,36 +32,16 @@ STALL_WINDOW = 10
 STALL_REL = 1e-8
 
 
-class IterateWatch(ca.Callback):
-    """The ``iteration_callback`` of one IPOPT instance of an NLP with ``nx`` variables,
-    ``ng`` constraints and ``np_`` parameters.
+class IterationCallback(ca.Callback):
+    """An ``iteration_callback`` of one IPOPT instance of an NLP with ``nx`` variables,
+    ``ng`` constraints and ``np_`` parameters: IPOPT calls :meth:`observe` with each iterate
+    (iteration 0 is the starting point), whose True stops the solve (IPOPT then reports
+    ``User_Requested_Stop``)."""
 
-    :meth:`arm` before each solve (the bounds define feasibility); afterwards :attr:`best` is
-    the best feasible iterate (``x``, ``f``, ``g``, ``lam_x``, ``lam_g``, ``iteration``,
-    ``violation``) among the solve's last ``window + 1`` iterates, or ``None``, and
-    :attr:`stalled` says whether the watch stopped the solve (IPOPT then reports
-    ``User_Requested_Stop``). Only the last iterates count: where the solver settled, not an
-    early feasible iterate far from the optimum (in the faithful 3-day quality run, IPOPT at
-    its cap had applied the iterate of its third iteration)."""
-
-    def __init__(self, nx: int, ng: int, np_: int, *, window: int = STALL_WINDOW,
-                 rel: float = STALL_REL, tol: float = FEASIBLE_TOL,
-                 near_tol: float | None = None) -> None:
+    def __init__(self, nx: int, ng: int, np_: int, name: str) -> None:
         ca.Callback.__init__(self)
         self._dims = {"x": nx, "f": 1, "g": ng, "lam_x": nx, "lam_g": ng, "lam_p": np_}
-        self.window, self.rel, self.tol = int(window), float(rel), float(tol)
-        #: with a ``near_tol``, a stall also stops the solve when no iterate was feasible but
-        #: one violated the constraints by at most ``near_tol`` (:attr:`nearest`, the one of
-        #: least violation), for the caller to repair
-        self.near_tol = near_tol
-        self._bounds: tuple[np.ndarray, ...] | None = None
-        self._recent: deque[dict[str, Any]] = deque(maxlen=self.window + 1)
-        self.stalled = False
-        #: the return status of the last solve (set by the caller)
-        self.status = ""
-        #: (objective, violation) of each iterate of the last solve
-        self.history: list[tuple[float, float]] = []
-        self.construct("iterate_watch", {})
+        self.construct(name, {})
 
     # ---- casadi.Callback protocol
     def get_n_in(self) -> int:
@@ -83,15 +63,62 @@ class IterateWatch(ca.Callback):
         return True
 
     def eval_buffer(self, arg: Sequence[Any], res: Sequence[Any]) -> int:
-        """Called by IPOPT after each iteration (iteration 0 is the starting point) with its
-        iterate as raw buffers, read in place and copied only for candidate iterates (a
-        version converting all five vectors to numpy cost 0.45 ms an iteration against
-        0.11-0.13 ms, about 10 % of an IPOPT step against 2 %, in a probe); writes 1 to
-        stop."""
+        """The iterate as raw buffers, read in place and copied only where :meth:`observe`
+        keeps it (a version converting all five vectors to numpy cost 0.45 ms an iteration
+        against 0.11-0.13 ms, about 10 % of an IPOPT step against 2 %, in a probe); writes 1
+        to stop."""
         x, f, g, lam_x, lam_g = (np.frombuffer(a, dtype=np.float64) for a in arg[:5])
         np.frombuffer(res[0], dtype=np.float64)[0] = 1.0 if self.observe(x, f, g, lam_x,
                                                                          lam_g) else 0.0
         return 0
+
+    def observe(self, x: np.ndarray, f: np.ndarray, g: np.ndarray, lam_x: np.ndarray,
+                lam_g: np.ndarray) -> bool:
+        raise NotImplementedError
+
+
+class StopWhen(IterationCallback):
+    """Stops an IPOPT solve at the first iteration at which ``stop()`` is true (a signal
+    received during a long solve) and counts the iterations."""
+
+    def __init__(self, nx: int, ng: int, np_: int, stop: Callable[[], object]) -> None:
+        self.stop, self.iterations = stop, 0
+        super().__init__(nx, ng, np_, "stop_when")
+
+    def observe(self, x: np.ndarray, f: np.ndarray, g: np.ndarray, lam_x: np.ndarray,
+                lam_g: np.ndarray) -> bool:
+        self.iterations += 1
+        return bool(self.stop())
+
+
+class IterateWatch(IterationCallback):
+    """The ``iteration_callback`` of one IPOPT instance of an NLP with ``nx`` variables,
+    ``ng`` constraints and ``np_`` parameters.
+
+    :meth:`arm` before each solve (the bounds define feasibility); afterwards :attr:`best` is
+    the best feasible iterate (``x``, ``f``, ``g``, ``lam_x``, ``lam_g``, ``iteration``,
+    ``violation``) among the solve's last ``window + 1`` iterates, or ``None``, and
+    :attr:`stalled` says whether the watch stopped the solve (IPOPT then reports
+    ``User_Requested_Stop``). Only the last iterates count: where the solver settled, not an
+    early feasible iterate far from the optimum (in the faithful 3-day quality run, IPOPT at
+    its cap had applied the iterate of its third iteration)."""
+
+    def __init__(self, nx: int, ng: int, np_: int, *, window: int = STALL_WINDOW,
+                 rel: float = STALL_REL, tol: float = FEASIBLE_TOL,
+                 near_tol: float | None = None) -> None:
+        self.window, self.rel, self.tol = int(window), float(rel), float(tol)
+        #: with a ``near_tol``, a stall also stops the solve when no iterate was feasible but
+        #: one violated the constraints by at most ``near_tol`` (:attr:`nearest`, the one of
+        #: least violation), for the caller to repair
+        self.near_tol = near_tol
+        self._bounds: tuple[np.ndarray, ...] | None = None
+        self._recent: deque[dict[str, Any]] = deque(maxlen=self.window + 1)
+        self.stalled = False
+        #: the return status of the last solve (set by the caller)
+        self.status = ""
+        #: (objective, violation) of each iterate of the last solve
+        self.history: list[tuple[float, float]] = []
+        super().__init__(nx, ng, np_, "iterate_watch")
 
     # ---- the watch itself
     def arm(self, lbx: Any, ubx: Any, lbg: Any, ubg: Any) -> None:
@@ -150,4 +177,4 @@ class IterateWatch(ca.Callback):
         return {k: ca.DM(best[k]) for k in ("x", "f", "g", "lam_x", "lam_g")}
 
 
-__all__ = ["STALL_REL", "STALL_WINDOW", "IterateWatch"]
+__all__ = ["STALL_REL", "STALL_WINDOW", "IterateWatch", "IterationCallback", "StopWhen"]

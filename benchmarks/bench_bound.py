@@ -1,0 +1,95 @@
+"""The clairvoyant bound (docs/control.md, "The clairvoyant bound"): for each period, one
+``ghmpc league`` of the offline default scenario (dt = 120 s, N = 30, the default economics)
+with the bound among its columns, run as a user runs it (a subprocess). Recorded per period:
+the bound's solve (IPOPT's status, iterations, wall and CPU time, the process's peak
+memory, the NLP's size), how far the plant's realised net is from the plan's, and every
+column's net and share of the bound's gain over no control,
+``(net - net_none) / (net_bound - net_none)``.
+
+Run: .venv/bin/python benchmarks/bench_bound.py [--days 1,3] [--controllers bound,none,rule,nempc]
+Writes benchmarks/results/bound.json after each period (entries of other periods already in
+the file are kept).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from machine import calibration, machine_info  # benchmarks/ is the script's folder
+
+from ghmpc.control.report import bound_shares
+
+OUT = Path(__file__).parent / "results" / "bound.json"
+GHMPC = [sys.executable, "-m", "ghmpc.cli"]
+#: The league's settings besides the period.
+SETTINGS = ["--dt", "120", "--horizon", "30", "-q"]
+#: bound.json's solver figures kept per period.
+SOLVER_KEYS = ("solver_status", "iterations", "solve_wall_s", "solve_cpu_s", "build_s",
+               "peak_rss_mb", "rss_before_solve_mb", "variables", "constraints",
+               "derivatives")
+
+
+def league(days: float, controllers: str, folder: Path) -> dict[str, Any]:
+    """One league of ``days`` into ``folder`` and its figures."""
+    cmd = [*GHMPC, "league", "--controllers", controllers, "--days", f"{days:g}", *SETTINGS,
+           "--out", str(folder)]
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    env.pop("GHMPC_JIT", None)
+    t0 = time.perf_counter()
+    with open(folder.with_suffix(".log"), "w", encoding="utf-8") as log:
+        proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, check=False)
+    wall = time.perf_counter() - t0
+    shown = ["ghmpc", *cmd[len(GHMPC):-2], "--out", "DIR"]
+    row: dict[str, Any] = {"command": " ".join(shown), "exit_code": proc.returncode,
+                           "league_wall_s": wall, "days": days}
+    if proc.returncode != 0:
+        row["log_tail"] = folder.with_suffix(".log").read_text(encoding="utf-8")[-2000:]
+        return row
+    runs = {c: json.loads((folder / c / "kpis.json").read_text(encoding="utf-8"))
+            for c in controllers.split(",")}
+    record = json.loads((folder / "bound" / "bound.json").read_text(encoding="utf-8"))
+    shares = bound_shares(runs)
+    row.update({
+        "economics": runs["bound"]["meta"]["economics"],
+        "intervals": record["control_grid"]["intervals"],
+        "dt_s": record["control_grid"]["dt_s"],
+        "bound": {k: record["solver"][k] for k in SOLVER_KEYS},
+        "planned_net_eur": record["planned_net_eur"],
+        "realised_net_eur": record["net_eur"],
+        "realised_minus_planned_eur": record["realised_minus_planned_eur"],
+        "nets_eur": {c: k["net"] for c, k in runs.items()},
+        "shares_of_bound_gain": shares,
+        "solver_cpu_s": {c: k["solver"]["cpu_s_total"] for c, k in runs.items()},
+        "measured_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    })
+    return row
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--days", default="1,3", help="comma-separated periods [days]")
+    ap.add_argument("--controllers", default="bound,none,rule,nempc",
+                    help="the league's columns (bound and none at least; the bound first, "
+                         "so that the process's peak memory is its own)")
+    args = ap.parse_args()
+    at_start = calibration()
+    for days in (float(d) for d in args.days.split(",")):
+        with tempfile.TemporaryDirectory(prefix="ghmpc-bound-") as tmp:
+            row = league(days, args.controllers, Path(tmp) / "league")
+        previous = json.loads(OUT.read_text()).get("periods", {}) if OUT.exists() else {}
+        OUT.parent.mkdir(parents=True, exist_ok=True)
+        OUT.write_text(json.dumps({"machine": machine_info(at_start=at_start),
+                                   "periods": {**previous, f"{days:g}_days": row}}, indent=2))
+        print(json.dumps(row, indent=1), flush=True)
+
+
+if __name__ == "__main__":
+    main()
