@@ -371,6 +371,29 @@ def validation_tables(d: Json) -> list[Table]:
              ["figure (ghmpc − GreenLight)", "value", "limit", "met"], rows)]
 
 
+def bound_tables(d: Json) -> list[Table]:
+    periods = list((d.get("periods") or {}).values())
+    solve, nets = [], []
+    for r in periods:
+        b = r.get("bound") or {}
+        solve.append([fmt(r.get("days"), "g"), fmt(r.get("intervals"), ",.0f"),
+                      str(b.get("solver_status", "–")), fmt(b.get("iterations"), "d"),
+                      fmt(b.get("solve_wall_s")), fmt(b.get("solve_cpu_s")),
+                      fmt(b.get("peak_rss_mb"), ",.0f"), fmt(b.get("variables"), ",.0f"),
+                      fmt(r.get("realised_minus_planned_eur"), ".4f"),
+                      str(r.get("measured_at", "–"))])
+        net, share = r.get("nets_eur") or {}, r.get("shares_of_bound_gain") or {}
+        nets.append([fmt(r.get("days"), "g"), str(r.get("economics", "–")),
+                     *(fmt(net.get(c), ",.2f") for c in ("none", "rule", "nempc", "bound")),
+                     *(pct(share.get(c)) for c in ("rule", "nempc"))])
+    return [("The solve", ["days", "intervals", "status", "iterations", "wall [s]", "CPU [s]",
+                           "peak memory [MB]", "variables", "realised − planned [EUR]",
+                           "measured"], solve),
+            ("Net of each controller and share of the bound's gain over none",
+             ["days", "economics", "none [EUR]", "rule [EUR]", "nempc [EUR]", "bound [EUR]",
+              "rule's share", "nempc's share"], nets)]
+
+
 def generic_tables(d: Json) -> list[Table]:
     rows = [[f"`{k}`", fmt(v, ".4g") if isinstance(v, int | float) else str(v)]
             for k, v in d.items() if isinstance(v, int | float | str | bool) and k != "machine"]
@@ -411,6 +434,13 @@ SECTIONS: dict[str, Section] = {
         "Quality of the fast path: plan by plan", f"{_PY} benchmarks/bench_plan_quality.py",
         "IPOPT drives a 3-day closed loop; at every step the fast path solves the same OCP "
         "from the same state, so that differences do not compound.", plan_quality_tables),
+    "bound": Section(
+        "The clairvoyant bound", f"{_PY} benchmarks/bench_bound.py --days 1,3",
+        "One `ghmpc league --controllers bound,none,rule,nempc` per period (offline default, "
+        "dt = 120 s, N = 30): the bound's whole-period IPOPT solve, its peak memory (the "
+        "league's process, the bound its first column), the plant's realised net against the "
+        "plan's, and each controller's share of the bound's gain over no control.",
+        bound_tables),
     "table": Section(
         "The 15-day table", f"{_PY} benchmarks/bench_table.py",
         "`ghmpc reproduce table --days 15` (the paper's 8 runs on 2 workers): the command's "

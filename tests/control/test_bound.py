@@ -36,6 +36,9 @@ def test_no_controller_earns_more_than_the_bound(league):
     nets = {c: r.kpis["net"] for c, r in league.items()}
     for c in ("none", "rule", "nempc"):
         assert nets["bound"] >= nets[c], nets
+    # the solve improved on its first guess, the economic MPC's closed loop
+    solved = league["bound"].result.stats["bound"]
+    assert solved["planned_net_eur"] >= solved["guess_planned_net_eur"], solved
 
 
 def test_the_plant_realises_the_plan(league):

@@ -116,6 +116,10 @@ class BoundSolution:
     primal_infeasibility: float = float("nan")
     #: the process's peak resident memory before the solve [MB]
     rss_before_mb: float = float("nan")
+    #: the net of the first guess as the OCP prices it [EUR]
+    guess_net: float = float("nan")
+    #: wall time of the closed loop that made the first guess (0: none) [s]
+    guide_s: float = 0.0
 
     @property
     def planned_net(self) -> float:
@@ -133,6 +137,7 @@ class BoundSolution:
                 "iterations": self.iterations, "solve_wall_s": self.wall_s,
                 "solve_cpu_s": self.cpu_s, "build_s": self.build_s,
                 "peak_rss_mb": self.peak_rss_mb, "rss_before_solve_mb": self.rss_before_mb,
+                "guess_planned_net_eur": self.guess_net, "guide_wall_s": self.guide_s,
                 "variables": self.n_variables,
                 "constraints": self.n_constraints, "derivatives": self.derivatives,
                 "primal_infeasibility": self.primal_infeasibility,
@@ -143,7 +148,8 @@ class BoundSolution:
     def to_arrays(self) -> dict[str, np.ndarray]:
         scalars = np.array([self.objective, self.iterations, self.wall_s, self.cpu_s,
                             self.build_s, self.peak_rss_mb, self.n_variables,
-                            self.n_constraints, self.primal_infeasibility, self.rss_before_mb])
+                            self.n_constraints, self.primal_infeasibility, self.rss_before_mb,
+                            self.guess_net, self.guide_s])
         return {"u": self.u, "terms": self.terms, "scalars": scalars,
                 "status": np.array(self.status), "derivatives": np.array(self.derivatives)}
 
@@ -155,7 +161,8 @@ class BoundSolution:
                    wall_s=float(sc[2]), cpu_s=float(sc[3]), build_s=float(sc[4]),
                    peak_rss_mb=float(sc[5]), n_variables=int(sc[6]),
                    n_constraints=int(sc[7]), derivatives=str(a["derivatives"]),
-                   primal_infeasibility=float(sc[8]), rss_before_mb=float(sc[9]))
+                   primal_infeasibility=float(sc[8]), rss_before_mb=float(sc[9]),
+                   guess_net=float(sc[10]), guide_s=float(sc[11]))
 
 
 def bound_record(solved: dict[str, Any], kpis: dict[str, Any], crop_offset_eur: float
@@ -175,7 +182,8 @@ def bound_record(solved: dict[str, Any], kpis: dict[str, Any], crop_offset_eur: 
         "realised_minus_planned_rel": (realised - predicted) / max(abs(predicted), 1.0),
         "solver": {k: solved[k] for k in (
             "solver_status", "converged", "iterations", "solve_wall_s", "solve_cpu_s",
-            "build_s", "peak_rss_mb", "rss_before_solve_mb", "variables", "constraints", "derivatives",
+            "build_s", "peak_rss_mb", "rss_before_solve_mb", "guess_planned_net_eur",
+            "guide_wall_s", "variables", "constraints", "derivatives",
             "primal_infeasibility")},
         "planned_terms_eur": {k: float(solved[f"planned_{k}_eur"]) for k in TERMS},
         "control_grid": {
@@ -217,13 +225,46 @@ def _derivatives(ocp: EconomicOCP, compiled: bool) -> tuple[dict[str, Any], str]
     return {"expand": True}, "expanded SX, interpreted"
 
 
+def _columns(ocp: EconomicOCP, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The stage states, controls and next states of plan ``w``, one column per interval."""
+    lay, n = ocp.layout, ocp.layout.n
+    return (np.column_stack([w[lay.z(k)] for k in range(n)]),
+            np.column_stack([w[lay.w(k)] for k in range(n)]),
+            np.column_stack([w[lay.z(k + 1)] for k in range(n)]))
+
+
+def _plan_terms(ocp: EconomicOCP, w: np.ndarray, D: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """(n, 4) ledger terms of each interval of plan ``w`` [EUR], :data:`TERMS` order."""
+    Z, Wk, Zn = _columns(ocp, w)
+    res = ocp.stage_terms.map(ocp.layout.n)(Z, Wk, Zn, D[:-1].T, S)
+    return np.column_stack([np.array(res[j]).ravel() for j in range(len(TERMS))])
+
+
+def _fill_slacks(ocp: EconomicOCP, w: np.ndarray, D: np.ndarray, S: np.ndarray) -> None:
+    """Set the soft-limit slacks of plan ``w`` to its states' excess (in place), so that a
+    guess is feasible in them and its limit cost the ledger's."""
+    lay = ocp.layout
+    if not lay.n_s:
+        return
+    Z, Wk, Zn = _columns(ocp, w)
+    # the stage's rows after the dynamics: excess / unit - slack (<= 0); with slack 0 they
+    # are the excess in slack units
+    Wk[lay.slacks, :] = 0.0
+    G = np.array(ocp.stage.map(lay.n)(Z, Wk, Zn, D[:-1].T, S)[0])
+    excess = G[ocp.row_limits: ocp.row_limits + lay.n_s, :]
+    for k in range(lay.n):
+        w[lay.w(k)][lay.slacks] = np.maximum(excess[:, k], 0.0)
+
+
 def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt: float,
                 x0: np.ndarray, series: Series, n: int, *, jit: bool | None = None,
                 u_prev: np.ndarray | None = None, verbose: bool = False,
-                ipopt: dict[str, object] | None = None) -> BoundSolution:
+                ipopt: dict[str, object] | None = None,
+                guess_inputs: np.ndarray | None = None) -> BoundSolution:
     """The clairvoyant plan of ``n`` intervals of ``dt`` from the physical state ``x0`` over
     the first ``n + 1`` rows of ``series`` (see the module docstring); ``ipopt``: further
-    IPOPT options by name."""
+    IPOPT options by name; ``guess_inputs``: the (n, n_u) inputs [%] of a plan to start from
+    (the model rolled out with them), else every actuator off."""
     n = check_intervals(n)
     if len(series.times) < n + 1:
         raise ParameterError("bound series rows", len(series.times), f">= {n + 1}")
@@ -261,7 +302,9 @@ def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt
     lbw, ubw = ocp.lbw.copy(), ocp.ubw.copy()
     lbw[lay.z(0)] = z0
     ubw[lay.z(0)] = z0
-    guess = ocp.initial_guess(z0, D, v_prev)
+    guess = ocp.initial_guess(z0, D, v_prev, inputs=guess_inputs)
+    _fill_slacks(ocp, guess, D, S)
+    guess_net = float(_plan_terms(ocp, guess, D, S).sum())
     build_s = time.perf_counter() - t0
     rss_before = peak_rss_mb()
     t_wall, t_cpu = time.perf_counter(), time.process_time()
@@ -278,11 +321,7 @@ def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt
     u = np.vstack([w[lay.w(k)][: model.n_u] * 100.0 for k in range(n)])
     u = np.clip(u, u_min, u_max)
     u[:, ocp.inactive] = 0.0
-    Z = np.column_stack([w[lay.z(k)] for k in range(n)])
-    Wk = np.column_stack([w[lay.w(k)] for k in range(n)])
-    Zn = np.column_stack([w[lay.z(k + 1)] for k in range(n)])
-    res = ocp.stage_terms.map(n)(Z, Wk, Zn, D[:n].T, S)
-    terms = np.column_stack([np.array(res[j]).ravel() for j in range(len(TERMS))])
+    terms = _plan_terms(ocp, w, D, S)
     iters = int(stats.get("iter_count", 0))
     log.debug("bound solver times: %s", {k: round(v, 2) for k, v in stats.items()
                                          if k.startswith("t_wall") and v > 0.1})
@@ -291,9 +330,29 @@ def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt
     return BoundSolution(u=u, terms=terms, objective=float(sol["f"]), status=status,
                          iterations=iters, wall_s=wall, cpu_s=cpu, build_s=build_s,
                          peak_rss_mb=peak_rss_mb(), rss_before_mb=rss_before,
-                         n_variables=lay.size,
+                         n_variables=lay.size, guess_net=guess_net,
                          n_constraints=int(ocp.ng), derivatives=how,
                          primal_infeasibility=viol)
+
+
+def guide_inputs(model: GreenhouseModel, economics: Economics, limits: Limits, dt: float,
+                 x0: np.ndarray, series: Series, n: int, horizon: int, *,
+                 jit: bool | None = None, u_prev: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, float]:
+    """The inputs [%] of the economic MPC's closed loop (``horizon`` intervals, the bound's
+    objective, the actual weather as its forecast) over the ``n`` intervals of ``series``
+    from ``x0``, and its wall time [s]: the bound's first guess, a plan whose net the bound's
+    local optimum then starts from."""
+    from ghmpc.control.closed_loop import run_closed_loop
+    from ghmpc.control.nmpc.controller import EconomicMPC
+
+    h = max(1, min(int(horizon), len(series.times) - n - 1))
+    t0 = time.perf_counter()
+    mpc = EconomicMPC(model, MPCSettings(horizon=h, dt=dt, jit=jit),
+                      economics=bound_economics(economics), limits=limits)
+    res = run_closed_loop(model, mpc, series, series, n, x0, dt, u0=u_prev)
+    u = res.frame[list(model.actuators.input_columns)].to_numpy(float)[:n]
+    return u, time.perf_counter() - t0
 
 
 @dataclass
@@ -308,6 +367,9 @@ class ClairvoyantBound:
     dt: float = 120.0
     n_steps: int = 1
     jit: bool | None = None
+    #: the horizon of the economic MPC whose closed loop is the first guess; 0: no guide,
+    #: every actuator off
+    guide_horizon: int = 30
     name: str = "bound"
     #: the closed loop's forecast is not used: the plant's series comes by :meth:`foresee`
     horizon: int = 0
@@ -335,9 +397,16 @@ class ClairvoyantBound:
                 raise GhmpcError("the bound plans at step 0 from the whole period's series "
                                  "(the closed loop's foresee); it has no plan at step "
                                  f"{k}")
+            guess, guide_s = None, 0.0
+            if self.guide_horizon:
+                guess, guide_s = guide_inputs(self.model, self.economics, self.limits,
+                                              self.dt, x, self._series, self.n_steps,
+                                              self.guide_horizon, jit=self.jit,
+                                              u_prev=self._u_prev)
             self.solution = solve_bound(self.model, self.economics, self.limits, self.dt, x,
                                         self._series, self.n_steps, jit=self.jit,
-                                        u_prev=self._u_prev)
+                                        u_prev=self._u_prev, guess_inputs=guess)
+            self.solution.guide_s = guide_s
             self.derivatives = f"IPOPT (MUMPS), one whole-period solve; {self.solution.derivatives}"
             wall = self.solution.wall_s
         sol = self.solution

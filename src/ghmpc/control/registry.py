@@ -188,7 +188,8 @@ def _clairvoyant(scenario: Any, model: Any) -> Controller:
     from ghmpc.control.bound import ClairvoyantBound
 
     return ClairvoyantBound(model, economics=scenario.economics, limits=scenario.limits,
-                            dt=scenario.dt, n_steps=scenario.n_steps, jit=scenario.control.jit)
+                            dt=scenario.dt, n_steps=scenario.n_steps, jit=scenario.control.jit,
+                            guide_horizon=scenario.control.horizon)
 
 
 def _bound_compiled(scenario: Any) -> bool:
@@ -213,9 +214,11 @@ register(ControllerInfo("nempc", "economic MPC", _economic_mpc, MPCSettings, has
                         scenario_settings=("horizon", "dt", "solver", "transcription",
                                            "objective", "jit"),
                         variants={"money": {"co2_cost": False}}))
-# the clairvoyant bound: one whole-period solve with the plant's own series (docs/control.md)
+# the clairvoyant bound: one whole-period solve with the plant's own series (docs/control.md);
+# its "step" is that solve over the steps: 0.1 s a step for 1 day (benchmarks/results/bound.json),
+# more for longer periods, whose solves take more iterations
 register(ControllerInfo(BOUND, "clairvoyant bound (whole period, perfect knowledge)",
-                        _clairvoyant, prior_step_s=0.02,
+                        _clairvoyant, prior_step_s=0.1,
                         compiled=_bound_compiled))
 
 __all__ = ["BOUND", "DEFAULT_CONTROLLER", "NO_CONTROL", "ControllerInfo", "Factory", "controllers", "get", "has_solver",

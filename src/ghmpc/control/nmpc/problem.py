@@ -97,17 +97,20 @@ class EconomicOCP:
         ``v = u / 100``: ``z``, with ``v`` appended where the state carries it."""
         return np.r_[z, v] if self.prev_in_state else np.asarray(z, float).copy()
 
-    def initial_guess(self, z0: np.ndarray, D: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
+    def initial_guess(self, z0: np.ndarray, D: np.ndarray, u_prev: np.ndarray,
+                      inputs: np.ndarray | None = None) -> np.ndarray:
         """A dynamically consistent first guess: the discrete model rolled out from ``z0``
-        with the previous input ``u_prev`` [%] held (collocation points filled by RK4 from
-        the interval start)."""
+        with the previous input ``u_prev`` [%] held, or with the (N, n_u) ``inputs`` [%] of
+        each interval (collocation points filled by RK4 from the interval start)."""
         lay = self.layout
         w = np.zeros(lay.size)
         v = np.clip(u_prev / 100.0, 0, 1)
         x = z0[:N_X].copy()
         for k in range(lay.n + 1):
-            w[lay.z(k)] = self.state_variable(x, v) if k > 0 else z0
+            w[lay.z(k)] = self.state_variable(x, v) if k > 0 else z0  # v: the input before
             if k < lay.n:
+                if inputs is not None:
+                    v = np.clip(np.asarray(inputs[k], float) / 100.0, 0, 1)
                 wk = np.zeros(lay.nw_stage)
                 wk[:lay.nu] = v
                 coll, x = self.transcription.first_guess(x, v, D[k])
