@@ -197,6 +197,9 @@ def bound_record(solved: dict[str, Any], kpis: dict[str, Any], crop_offset_eur: 
                      "emissions and the limit cost, from the ledger (no terminal value, no "
                      "move or slack penalty)",
         "knowledge": "the actual weather, prices and carbon intensity of the whole period",
+        "initial_guess": "the economic MPC's closed loop on the actual weather (its inputs "
+                         "rolled out through the collocation model): solver "
+                         "guess_planned_net_eur, guide_wall_s",
         "how_it_is_a_bound": HOW_A_BOUND,
         "solver_energy": SOLVER_ENERGY,
         "local_optimum": "IPOPT finds a local optimum of a nonconvex problem; another start "

@@ -180,7 +180,9 @@ def _bound_lines(bound: dict[str, Any] | None) -> list[str]:
         f"{bound['knowledge']} known, objective {bound['objective']}. IPOPT (MUMPS): "
         f"{sv['solver_status']} after {sv['iterations']} iterations, {sv['solve_wall_s']:,.1f} s "
         f"wall, {sv['solve_cpu_s']:,.1f} s CPU, peak memory {sv['peak_rss_mb']:,.0f} MB; "
-        f"{sv['variables']:,} variables, {sv['constraints']:,} constraints.", "",
+        f"{sv['variables']:,} variables, {sv['constraints']:,} constraints; started from "
+        f"the economic MPC's closed loop (planned net {fmt_money(sv['guess_planned_net_eur'])}, "
+        f"{sv['guide_wall_s']:,.1f} s).", "",
         f"Planned net {fmt_money(bound['planned_net_eur'])}, realised by the plant "
         f"{fmt_money(bound['net_eur'])} (difference "
         f"{fmt_money(bound['realised_minus_planned_eur'])}: the collocation against CVODES).",
