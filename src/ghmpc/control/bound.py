@@ -259,6 +259,15 @@ def _fill_slacks(ocp: EconomicOCP, w: np.ndarray, D: np.ndarray, S: np.ndarray) 
         w[lay.w(k)][lay.slacks] = np.maximum(excess[:, k], 0.0)
 
 
+#: A long solve logs its progress (``--verbose``) every this many iterations.
+LOG_EVERY = 50
+
+
+def _log_progress(iteration: int, f: float) -> None:
+    if iteration % LOG_EVERY == 0:
+        log.info("bound: IPOPT iteration %d, planned net %.2f EUR", iteration, -f)
+
+
 def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt: float,
                 x0: np.ndarray, series: Series, n: int, *, jit: bool | None = None,
                 u_prev: np.ndarray | None = None, verbose: bool = False,
@@ -287,7 +296,8 @@ def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt
                                   **(ipopt or {})})
     # a signal stops the solve at IPOPT's next iteration, and the closed loop then stops the
     # run (ghmpc.interrupt): a long solve is not waited for
-    stop = StopWhen(ocp.layout.size, ocp.ng, ocp.params.size, interrupt.requested)
+    stop = StopWhen(ocp.layout.size, ocp.ng, ocp.params.size, interrupt.requested,
+                    _log_progress)
     solver = nlpsol("bound", nlp, {"print_time": False, "iteration_callback": stop, **opts},
                     backend)
     fc = Forecast(series.disturbances[: n + 1], series.price[: n + 1],

@@ -79,14 +79,18 @@ class IterationCallback(ca.Callback):
 
 class StopWhen(IterationCallback):
     """Stops an IPOPT solve at the first iteration at which ``stop()`` is true (a signal
-    received during a long solve) and counts the iterations."""
+    received during a long solve), counts the iterations and tells ``report(iteration, f)``
+    of each, if given (a long solve's progress)."""
 
-    def __init__(self, nx: int, ng: int, np_: int, stop: Callable[[], object]) -> None:
-        self.stop, self.iterations = stop, 0
+    def __init__(self, nx: int, ng: int, np_: int, stop: Callable[[], object],
+                 report: Callable[[int, float], None] | None = None) -> None:
+        self.stop, self.report, self.iterations = stop, report, 0
         super().__init__(nx, ng, np_, "stop_when")
 
     def observe(self, x: np.ndarray, f: np.ndarray, g: np.ndarray, lam_x: np.ndarray,
                 lam_g: np.ndarray) -> bool:
+        if self.report is not None:
+            self.report(self.iterations, float(f[0]))
         self.iterations += 1
         return bool(self.stop())
 
