@@ -33,25 +33,26 @@ GHMPC = [sys.executable, "-m", "ghmpc.cli"]
 SETTINGS = ["--dt", "120", "--horizon", "30", "-q"]
 #: bound.json's solver figures kept per period.
 SOLVER_KEYS = ("solver_status", "iterations", "solve_wall_s", "solve_cpu_s", "build_s",
-               "peak_rss_mb", "rss_before_solve_mb", "variables", "constraints",
-               "derivatives")
+               "peak_rss_mb", "rss_before_solve_mb", "guess_planned_net_eur", "guide_wall_s",
+               "variables", "constraints", "derivatives")
 
 
-def league(days: float, controllers: str, folder: Path) -> dict[str, Any]:
-    """One league of ``days`` into ``folder`` and its figures."""
-    cmd = [*GHMPC, "league", "--controllers", controllers, "--days", f"{days:g}", *SETTINGS,
-           "--out", str(folder)]
+def league(days: float, controllers: str, folder: Path, log_to: Path) -> dict[str, Any]:
+    """One league of ``days`` into ``folder`` and its figures; its output (with the bound's
+    progress every 50 IPOPT iterations) goes to ``log_to``."""
+    cmd = [*GHMPC, "-v", "league", "--controllers", controllers, "--days", f"{days:g}",
+           *SETTINGS, "--out", str(folder)]
     env = {**os.environ, "MPLBACKEND": "Agg"}
     env.pop("GHMPC_JIT", None)
     t0 = time.perf_counter()
-    with open(folder.with_suffix(".log"), "w", encoding="utf-8") as log:
+    with open(log_to, "w", encoding="utf-8") as log:
         proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, check=False)
     wall = time.perf_counter() - t0
-    shown = ["ghmpc", *cmd[len(GHMPC):-2], "--out", "DIR"]
+    shown = ["ghmpc", *cmd[len(GHMPC) + 1:-2], "--out", "DIR"]
     row: dict[str, Any] = {"command": " ".join(shown), "exit_code": proc.returncode,
                            "league_wall_s": wall, "days": days}
     if proc.returncode != 0:
-        row["log_tail"] = folder.with_suffix(".log").read_text(encoding="utf-8")[-2000:]
+        row["log_tail"] = log_to.read_text(encoding="utf-8")[-2000:]
         return row
     runs = {c: json.loads((folder / c / "kpis.json").read_text(encoding="utf-8"))
             for c in controllers.split(",")}
@@ -61,7 +62,7 @@ def league(days: float, controllers: str, folder: Path) -> dict[str, Any]:
         "economics": runs["bound"]["meta"]["economics"],
         "intervals": record["control_grid"]["intervals"],
         "dt_s": record["control_grid"]["dt_s"],
-        "bound": {k: record["solver"][k] for k in SOLVER_KEYS},
+        "bound": {k: record["solver"].get(k) for k in SOLVER_KEYS},
         "planned_net_eur": record["planned_net_eur"],
         "realised_net_eur": record["net_eur"],
         "realised_minus_planned_eur": record["realised_minus_planned_eur"],
@@ -79,11 +80,13 @@ def main() -> None:
     ap.add_argument("--controllers", default="bound,none,rule,nempc",
                     help="the league's columns (bound and none at least; the bound first, "
                          "so that the process's peak memory is its own)")
+    ap.add_argument("--log", type=Path, default=Path(tempfile.gettempdir()) / "bench_bound.log",
+                    help="where each league's output goes (the bound's progress with it)")
     args = ap.parse_args()
     at_start = calibration()
     for days in (float(d) for d in args.days.split(",")):
         with tempfile.TemporaryDirectory(prefix="ghmpc-bound-") as tmp:
-            row = league(days, args.controllers, Path(tmp) / "league")
+            row = league(days, args.controllers, Path(tmp) / "league", args.log)
         previous = json.loads(OUT.read_text()).get("periods", {}) if OUT.exists() else {}
         OUT.parent.mkdir(parents=True, exist_ok=True)
         OUT.write_text(json.dumps({"machine": machine_info(at_start=at_start),

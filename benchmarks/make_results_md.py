@@ -377,7 +377,7 @@ def bound_tables(d: Json) -> list[Table]:
     for r in periods:
         b = r.get("bound") or {}
         solve.append([fmt(r.get("days"), "g"), fmt(r.get("intervals"), ",.0f"),
-                      str(b.get("solver_status", "–")), fmt(b.get("iterations"), "d"),
+                      str(b.get("solver_status", "–")), fmt(b.get("iterations"), ".0f"),
                       fmt(b.get("solve_wall_s")), fmt(b.get("solve_cpu_s")),
                       fmt(b.get("peak_rss_mb"), ",.0f"), fmt(b.get("variables"), ",.0f"),
                       fmt(r.get("realised_minus_planned_eur"), ".4f"),
