@@ -51,8 +51,9 @@ from ghmpc.ocp.watch import StopWhen
 
 log = logging.getLogger(__name__)
 
-#: Most intervals one bound solves: 20 days at 120 s. A 15-day solve at 120 s (10,800
-#: intervals) peaks at the memory stated in docs/control.md ("The clairvoyant bound").
+#: Most intervals one bound solves: 20 days at 120 s, whose NLP's memory (about 45 MB per
+#: day at 120 s, docs/control.md, "The clairvoyant bound") fits any host that runs the MPC;
+#: its time grows faster than the period.
 MAX_INTERVALS = 14_400
 #: IPOPT's iteration cap for the whole-period problem.
 MAX_ITER = 1000
