@@ -147,3 +147,21 @@ def test_a_league_with_a_bound_too_long_is_refused(tmp_path):
     res = runner.invoke(app, ["league", "--controllers", "none,bound", "--days",
                               str(MAX_INTERVALS * 120 / 86400 + 1), "--out", str(tmp_path)])
     assert res.exit_code == 2 and "intervals" in res.output, res.output
+
+
+def test_a_guess_that_is_not_finite_starts_from_every_actuator_off(caplog):
+    """A guide's trajectory through states where the model is not finite (a long open-loop
+    roll-out can reach them) is not IPOPT's start: the solve starts from every actuator off."""
+    from ghmpc.control.bound import solve_bound
+    from ghmpc.scenario.build import prepare_scenario
+
+    s = RunSettings(days=0.05, dt=300.0, offline=True)
+    inputs = prepare_scenario(s)
+    n = s.n_steps
+    states = np.repeat(inputs.x0[None, :], n + 1, axis=0)
+    states[n // 2] = np.nan
+    with caplog.at_level("WARNING", logger="ghmpc.control.bound"):
+        sol = solve_bound(inputs.model, s.economics, s.limits, s.dt, inputs.x0, inputs.series,
+                          n, guess_inputs=np.zeros((n, inputs.model.n_u)), guess_states=states)
+    assert "not finite" in caplog.text
+    assert sol.converged and np.isfinite(sol.guess_net)

@@ -48,6 +48,7 @@ from ghmpc.errors import GhmpcError, ParameterError
 from ghmpc.model.model import GreenhouseModel
 from ghmpc.ocp.solvers import IpoptOptions, nlpsol
 from ghmpc.ocp.watch import StopWhen
+from ghmpc.sim.simulator import frame_states
 
 log = logging.getLogger(__name__)
 
@@ -199,8 +200,8 @@ def bound_record(solved: dict[str, Any], kpis: dict[str, Any], crop_offset_eur: 
                      "move or slack penalty)",
         "knowledge": "the actual weather, prices and carbon intensity of the whole period",
         "initial_guess": "the economic MPC's closed loop on the actual weather (its inputs "
-                         "rolled out through the collocation model): solver "
-                         "guess_planned_net_eur, guide_wall_s",
+                         "and the plant's states, each interval's collocation points from "
+                         "its state): solver guess_planned_net_eur, guide_wall_s",
         "how_it_is_a_bound": HOW_A_BOUND,
         "solver_energy": SOLVER_ENERGY,
         "local_optimum": "IPOPT finds a local optimum of a nonconvex problem; another start "
@@ -244,12 +245,11 @@ def _plan_terms(ocp: EconomicOCP, w: np.ndarray, D: np.ndarray, S: np.ndarray) -
     return np.column_stack([np.array(res[j]).ravel() for j in range(len(TERMS))])
 
 
-def _fill_slacks(ocp: EconomicOCP, w: np.ndarray, D: np.ndarray, S: np.ndarray) -> None:
+def _fill_slacks(ocp: EconomicOCP, w: np.ndarray, D: np.ndarray, S: np.ndarray) -> bool:
     """Set the soft-limit slacks of plan ``w`` to its states' excess (in place), so that a
-    guess is feasible in them and its limit cost the ledger's."""
+    guess is feasible in them and its limit cost the ledger's; whether every constraint of
+    the plan is finite."""
     lay = ocp.layout
-    if not lay.n_s:
-        return
     Z, Wk, Zn = _columns(ocp, w)
     # the stage's rows after the dynamics: excess / unit - slack (<= 0); with slack 0 they
     # are the excess in slack units
@@ -258,6 +258,7 @@ def _fill_slacks(ocp: EconomicOCP, w: np.ndarray, D: np.ndarray, S: np.ndarray) 
     excess = G[ocp.row_limits: ocp.row_limits + lay.n_s, :]
     for k in range(lay.n):
         w[lay.w(k)][lay.slacks] = np.maximum(excess[:, k], 0.0)
+    return bool(np.all(np.isfinite(G)))
 
 
 #: A long solve logs its progress (``--verbose``) every this many iterations.
@@ -273,11 +274,14 @@ def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt
                 x0: np.ndarray, series: Series, n: int, *, jit: bool | None = None,
                 u_prev: np.ndarray | None = None, verbose: bool = False,
                 ipopt: dict[str, object] | None = None,
-                guess_inputs: np.ndarray | None = None) -> BoundSolution:
+                guess_inputs: np.ndarray | None = None,
+                guess_states: np.ndarray | None = None) -> BoundSolution:
     """The clairvoyant plan of ``n`` intervals of ``dt`` from the physical state ``x0`` over
     the first ``n + 1`` rows of ``series`` (see the module docstring); ``ipopt``: further
     IPOPT options by name; ``guess_inputs``: the (n, n_u) inputs [%] of a plan to start from
-    (the model rolled out with them), else every actuator off."""
+    and ``guess_states`` the (n + 1, 11) physical states they drove the plant through (each
+    interval's collocation filled from its state), else every actuator off; a guess whose
+    constraints are not finite is replaced by that."""
     n = check_intervals(n)
     if len(series.times) < n + 1:
         raise ParameterError("bound series rows", len(series.times), f">= {n + 1}")
@@ -316,8 +320,14 @@ def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt
     lbw, ubw = ocp.lbw.copy(), ocp.ubw.copy()
     lbw[lay.z(0)] = z0
     ubw[lay.z(0)] = z0
-    guess = ocp.initial_guess(z0, D, v_prev, inputs=guess_inputs)
-    _fill_slacks(ocp, guess, D, S)
+    scaled = None if guess_states is None else np.array(
+        [SCALING.to_scaled(np.asarray(x, float)) for x in guess_states])
+    guess = ocp.initial_guess(z0, D, v_prev, inputs=guess_inputs, states=scaled)
+    if not _fill_slacks(ocp, guess, D, S):
+        log.warning("bound: the guided first guess is not finite; starting from every "
+                    "actuator off")
+        guess = ocp.initial_guess(z0, D, v_prev)
+        _fill_slacks(ocp, guess, D, S)
     guess_net = float(_plan_terms(ocp, guess, D, S).sum())
     build_s = time.perf_counter() - t0
     rss_before = peak_rss_mb()
@@ -352,11 +362,11 @@ def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt
 def guide_inputs(model: GreenhouseModel, economics: Economics, limits: Limits, dt: float,
                  x0: np.ndarray, series: Series, n: int, horizon: int, *,
                  jit: bool | None = None, u_prev: np.ndarray | None = None
-                 ) -> tuple[np.ndarray, float]:
-    """The inputs [%] of the economic MPC's closed loop (``horizon`` intervals, the bound's
-    objective, the actual weather as its forecast) over the ``n`` intervals of ``series``
-    from ``x0``, and its wall time [s]: the bound's first guess, a plan whose net the bound's
-    local optimum then starts from."""
+                 ) -> tuple[np.ndarray, np.ndarray, float]:
+    """The inputs [%] and the plant's (n + 1, 11) physical states of the economic MPC's
+    closed loop (``horizon`` intervals, the bound's objective, the actual weather as its
+    forecast) over the ``n`` intervals of ``series`` from ``x0``, and its wall time [s]: the
+    bound's first guess, a plan whose net the bound's local optimum then starts from."""
     from ghmpc.control.closed_loop import run_closed_loop
     from ghmpc.control.nmpc.controller import EconomicMPC
 
@@ -366,7 +376,7 @@ def guide_inputs(model: GreenhouseModel, economics: Economics, limits: Limits, d
                       economics=bound_economics(economics), limits=limits)
     res = run_closed_loop(model, mpc, series, series, n, x0, dt, u0=u_prev)
     u = res.frame[list(model.actuators.input_columns)].to_numpy(float)[:n]
-    return u, time.perf_counter() - t0
+    return u, frame_states(res.frame), time.perf_counter() - t0
 
 
 @dataclass
@@ -411,15 +421,16 @@ class ClairvoyantBound:
                 raise GhmpcError("the bound plans at step 0 from the whole period's series "
                                  "(the closed loop's foresee); it has no plan at step "
                                  f"{k}")
-            guess, guide_s = None, 0.0
+            guess = states = None
+            guide_s = 0.0
             if self.guide_horizon:
-                guess, guide_s = guide_inputs(self.model, self.economics, self.limits,
-                                              self.dt, x, self._series, self.n_steps,
-                                              self.guide_horizon, jit=self.jit,
-                                              u_prev=self._u_prev)
+                guess, states, guide_s = guide_inputs(
+                    self.model, self.economics, self.limits, self.dt, x, self._series,
+                    self.n_steps, self.guide_horizon, jit=self.jit, u_prev=self._u_prev)
             self.solution = solve_bound(self.model, self.economics, self.limits, self.dt, x,
                                         self._series, self.n_steps, jit=self.jit,
-                                        u_prev=self._u_prev, guess_inputs=guess)
+                                        u_prev=self._u_prev, guess_inputs=guess,
+                                        guess_states=states)
             self.solution.guide_s = guide_s
             self.derivatives = f"IPOPT (MUMPS), one whole-period solve; {self.solution.derivatives}"
             wall = self.solution.wall_s

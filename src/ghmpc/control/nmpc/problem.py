@@ -98,10 +98,13 @@ class EconomicOCP:
         return np.r_[z, v] if self.prev_in_state else np.asarray(z, float).copy()
 
     def initial_guess(self, z0: np.ndarray, D: np.ndarray, u_prev: np.ndarray,
-                      inputs: np.ndarray | None = None) -> np.ndarray:
+                      inputs: np.ndarray | None = None, states: np.ndarray | None = None
+                      ) -> np.ndarray:
         """A dynamically consistent first guess: the discrete model rolled out from ``z0``
         with the previous input ``u_prev`` [%] held, or with the (N, n_u) ``inputs`` [%] of
-        each interval (collocation points filled by RK4 from the interval start)."""
+        each interval (collocation points filled by RK4 from the interval start); with the
+        (N + 1, 11) scaled ``states`` of a trajectory those inputs drove, each interval starts
+        from its state instead of the roll-out's (no drift over a long horizon)."""
         lay = self.layout
         w = np.zeros(lay.size)
         v = np.clip(u_prev / 100.0, 0, 1)
@@ -113,12 +116,17 @@ class EconomicOCP:
                     v = np.clip(np.asarray(inputs[k], float) / 100.0, 0, 1)
                 wk = np.zeros(lay.nw_stage)
                 wk[:lay.nu] = v
+                if states is not None:
+                    x = np.asarray(states[k], float)
+                    w[lay.z(k)][:N_X] = x
                 coll, x = self.transcription.first_guess(x, v, D[k])
                 if lay.n_coll:
                     wk[lay.collocation] = coll
                 w[lay.w(k)] = wk
                 if not np.all(np.isfinite(x)):  # keep the held state if the rollout blows up
                     x = z0[:N_X].copy()
+        if states is not None:
+            w[lay.z(lay.n)][:N_X] = np.asarray(states[lay.n], float)
         return w
 
     def first_interval_terms(self, w: np.ndarray, d0: np.ndarray, s0: np.ndarray
