@@ -97,25 +97,36 @@ class EconomicOCP:
         ``v = u / 100``: ``z``, with ``v`` appended where the state carries it."""
         return np.r_[z, v] if self.prev_in_state else np.asarray(z, float).copy()
 
-    def initial_guess(self, z0: np.ndarray, D: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
+    def initial_guess(self, z0: np.ndarray, D: np.ndarray, u_prev: np.ndarray,
+                      inputs: np.ndarray | None = None, states: np.ndarray | None = None
+                      ) -> np.ndarray:
         """A dynamically consistent first guess: the discrete model rolled out from ``z0``
-        with the previous input ``u_prev`` [%] held (collocation points filled by RK4 from
-        the interval start)."""
+        with the previous input ``u_prev`` [%] held, or with the (N, n_u) ``inputs`` [%] of
+        each interval (collocation points filled by RK4 from the interval start); with the
+        (N + 1, 11) scaled ``states`` of a trajectory those inputs drove, each interval starts
+        from its state instead of the roll-out's (no drift over a long horizon)."""
         lay = self.layout
         w = np.zeros(lay.size)
         v = np.clip(u_prev / 100.0, 0, 1)
         x = z0[:N_X].copy()
         for k in range(lay.n + 1):
-            w[lay.z(k)] = self.state_variable(x, v) if k > 0 else z0
+            w[lay.z(k)] = self.state_variable(x, v) if k > 0 else z0  # v: the input before
             if k < lay.n:
+                if inputs is not None:
+                    v = np.clip(np.asarray(inputs[k], float) / 100.0, 0, 1)
                 wk = np.zeros(lay.nw_stage)
                 wk[:lay.nu] = v
+                if states is not None:
+                    x = np.asarray(states[k], float)
+                    w[lay.z(k)][:N_X] = x
                 coll, x = self.transcription.first_guess(x, v, D[k])
                 if lay.n_coll:
                     wk[lay.collocation] = coll
                 w[lay.w(k)] = wk
                 if not np.all(np.isfinite(x)):  # keep the held state if the rollout blows up
                     x = z0[:N_X].copy()
+        if states is not None:
+            w[lay.z(lay.n)][:N_X] = np.asarray(states[lay.n], float)
         return w
 
     def first_interval_terms(self, w: np.ndarray, d0: np.ndarray, s0: np.ndarray
@@ -168,11 +179,13 @@ def scaled_rhs(model: GreenhouseModel) -> Rhs:
 
 def economic_ocp(model: GreenhouseModel, settings: MPCSettings, economics: Economics,
                  limits: Limits, u_min: tuple[float, ...], u_max: tuple[float, ...],
-                 ledger_class: type[Ledger] = Ledger) -> EconomicOCP:
-    """The economic OCP of ``model`` (see the module docstring)."""
+                 ledger_class: type[Ledger] = Ledger, horizon: int | None = None) -> EconomicOCP:
+    """The economic OCP of ``model`` (see the module docstring) over ``horizon`` intervals
+    (``None``: the settings' horizon; the clairvoyant bound, :mod:`ghmpc.control.bound`, sets
+    the whole period, beyond the MPC's largest horizon)."""
     st, eco, m = settings, economics, model
     n_u = m.n_u  # one input per actuator the model installs
-    n = st.horizon
+    n = st.horizon if horizon is None else int(horizon)
     # fatrop's structure detection wants explicit gap rows and stage-local terms
     structured = st.solver == "fatrop"
     # RK4 (the shooting map, the collocation's first guess) sub-steps to the model's stable
