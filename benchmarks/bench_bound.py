@@ -1,5 +1,5 @@
 """The clairvoyant bound (docs/control.md, "The clairvoyant bound"): for each period, one
-``ghmpc league`` of the offline default scenario (dt = 120 s, N = 30, the default economics)
+``ghmpc league`` of the offline default scenario (dt = 120 s, N = 30, ``--economics``: paper unless given)
 with the bound among its columns, run as a user runs it (a subprocess). Recorded per period:
 the bound's solve (IPOPT's status, iterations, wall and CPU time, the process's peak
 memory, the NLP's size), how far the plant's realised net is from the plan's, and every
@@ -37,11 +37,12 @@ SOLVER_KEYS = ("solver_status", "iterations", "solve_wall_s", "solve_cpu_s", "bu
                "variables", "constraints", "derivatives")
 
 
-def league(days: float, controllers: str, folder: Path, log_to: Path) -> dict[str, Any]:
+def league(days: float, controllers: str, folder: Path, log_to: Path,
+           economics: str = "paper") -> dict[str, Any]:
     """One league of ``days`` into ``folder`` and its figures; its output (with the bound's
     progress every 50 IPOPT iterations) goes to ``log_to``."""
     cmd = [*GHMPC, "-v", "league", "--controllers", controllers, "--days", f"{days:g}",
-           *SETTINGS, "--out", str(folder)]
+           *SETTINGS, "--economics", economics, "--out", str(folder)]
     env = {**os.environ, "MPLBACKEND": "Agg"}
     env.pop("GHMPC_JIT", None)
     t0 = time.perf_counter()
@@ -80,13 +81,16 @@ def main() -> None:
     ap.add_argument("--controllers", default="bound,none,rule,nempc",
                     help="the league's columns (bound and none at least; the bound first, "
                          "so that the process's peak memory is its own)")
+    ap.add_argument("--economics", default="paper",
+                    help="the leagues' economics preset (paper: the one recorded so far)")
     ap.add_argument("--log", type=Path, default=Path(tempfile.gettempdir()) / "bench_bound.log",
                     help="where each league's output goes (the bound's progress with it)")
     args = ap.parse_args()
     at_start = calibration()
     for days in (float(d) for d in args.days.split(",")):
         with tempfile.TemporaryDirectory(prefix="ghmpc-bound-") as tmp:
-            row = league(days, args.controllers, Path(tmp) / "league", args.log)
+            row = league(days, args.controllers, Path(tmp) / "league", args.log,
+                         args.economics)
         previous = json.loads(OUT.read_text()).get("periods", {}) if OUT.exists() else {}
         OUT.parent.mkdir(parents=True, exist_ok=True)
         OUT.write_text(json.dumps({"machine": machine_info(at_start=at_start),
