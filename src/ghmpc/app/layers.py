@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import math
 import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -378,9 +378,13 @@ def with_actuators(s: RunSettings, choice: ActuatorChoice) -> RunSettings:
 
 
 # ---------------------------------------------------------------------------- downloads
-def trajectory_csv(frame: pd.DataFrame) -> bytes:
-    """The trajectory as CSV (UTC ISO time stamps)."""
-    return frame.to_csv(index=False, date_format="%Y-%m-%dT%H:%M:%SZ").encode("utf-8")
+def trajectory_csv(frame: pd.DataFrame, specs: Sequence[ActuatorSpec]) -> bytes:
+    """The trajectory as CSV (UTC ISO time stamps), in the files' columns
+    (:func:`~ghmpc.sim.simulator.contract_frame`; ``specs``: the model's actuators)."""
+    from ghmpc.sim.simulator import contract_frame
+
+    return contract_frame(frame, specs).to_csv(index=False,
+                                               date_format="%Y-%m-%dT%H:%M:%SZ").encode("utf-8")
 
 
 # ---------------------------------------------------------------------------- scenario upload

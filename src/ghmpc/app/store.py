@@ -244,7 +244,8 @@ def save_run(folder: Path, label: str, number: int, run: ScenarioRun, choice: Ac
     read the run back as the page will after a reload."""
     from ghmpc.app.layers import trajectory_csv
 
-    (folder / "trajectory.csv").write_bytes(trajectory_csv(run.result.frame))
+    (folder / "trajectory.csv").write_bytes(trajectory_csv(run.result.frame,
+                                                           run.model.actuators.specs))
     meta = {"label": label, "number": number, "choice": choice.to_dict(), "wall_s": wall_s,
             "site": run.weather.location.name, "notes": list(run.weather.notes),
             "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
