@@ -28,6 +28,7 @@ horizon = 2
 offline = true
 start = 2024-07-15
 seed_weight = 50.0   # seedlings whose hour of growth pays less than the rule's energy
+economics = "paper"   # at electricity's price (the market's gas heat can cost less)
 actuator_scale = [1.0, 1.0, 1.0, 1.0]   # a tuple field, stored as JSON text
 [grid]
 place = ["Bratislava", "Madrid", "Oslo", "Atlantiss"]   # Atlantiss: not in the offline city list

@@ -39,14 +39,14 @@ def test_old_scenario_files_load_into_the_sections_and_write_back_the_same():
     assert s.model.variant == "faithful" and s.model.corrections == ("reciprocal_radiation",)
     assert s.limits == Limits(co2_max=1100.0, t_air_min=12.0, t_air_max=28.0, rh_max=85.0,
                               price_air_low=0.4, price_air_high=1.5, price_co2_high=0.1,
-                              price_rh_high=0.02, co2_dosing_stop=False)
+                              price_rh_high=0.02, co2_dosing_stop=False, co2_vent_max=100.0)
     assert s.economics.co2_in_objective is False and s.economics.limit_cost_in_objective is False
     assert s.plant.actuator_scale == (1.0, 0.5, 1.0, 0.0)
     assert s.model_variant().name == "faithful+reciprocal_radiation"
     # written before the presets, it was scored with the paper's, and now says so
     assert s.economics.preset == "paper"
     assert json.loads(json.dumps(s.to_dict())) == {**OLD_FILE, "economics": "paper",
-                                                   "co2_dosing_stop": False}
+                                                   "co2_dosing_stop": False, "co2_vent_max": 100.0}
     # the compatibility view reads the same file by its flat names
     r = RunSettings.from_dict(OLD_FILE)
     assert r.co2_max == 1100.0 and r.controller == "rule" and r.corrections == "reciprocal_radiation"

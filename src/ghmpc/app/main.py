@@ -914,7 +914,7 @@ def layer_control() -> RunSettings | None:
                    "price (the rule controller doses only below its own set point).")
     d2.number_input(label_of("co2_vent_max"), key="co2_vent_max", step=5.0,
                     disabled=no_solver or not ss.co2_dosing_stop, **bounds_of("co2_vent_max"),
-                    help="With the dosing stop: above this fan signal the MPC's dosing is cut "
+                    help="With the dosing stop: above this ventilation signal the MPC's dosing is cut "
                          "back, to 1 % at full ventilation (CO2 dosed into vented air leaves "
                          "with it); 100 turns it off.")
     with st.expander("More"):
