@@ -32,7 +32,7 @@ from ghmpc.scenario.options import scenario_parameters, with_scenario_options
 from ghmpc.scenario.spec import flat_meta
 
 #: The inputs of ``simulate``: the actuators the default economics preset installs.
-ACTUATOR_NAMES = tuple(s.name for s in installed_specs(preset(DEFAULT_PRESET).heat_source,
+SIMULATE_INPUTS = tuple(s.name for s in installed_specs(preset(DEFAULT_PRESET).heat_source,
                                                        preset(DEFAULT_PRESET).co2_source))
 
 app = typer.Typer(
@@ -77,11 +77,11 @@ def _parse_inputs(text: str) -> list[float]:
     try:
         vals = [float(v) for v in text.split(",")]
     except ValueError:
-        raise typer.BadParameter(f"expected {len(ACTUATOR_NAMES)} comma-separated percentages, "
+        raise typer.BadParameter(f"expected {len(SIMULATE_INPUTS)} comma-separated percentages, "
                                  f"got {text!r}") from None
-    if len(vals) != len(ACTUATOR_NAMES) or any(not 0 <= v <= 100 for v in vals):
-        raise typer.BadParameter(f"expected {len(ACTUATOR_NAMES)} values in [0, 100] "
-                                 f"({','.join(ACTUATOR_NAMES)}), got {text!r}")
+    if len(vals) != len(SIMULATE_INPUTS) or any(not 0 <= v <= 100 for v in vals):
+        raise typer.BadParameter(f"expected {len(SIMULATE_INPUTS)} values in [0, 100] "
+                                 f"({','.join(SIMULATE_INPUTS)}), got {text!r}")
     return vals
 
 
@@ -131,8 +131,8 @@ def simulate(
     ctx: typer.Context,
     days: Annotated[float, _help("days")] = _default("days"),
     dt: Annotated[float, _help("dt")] = _default("dt"),
-    inputs: Annotated[str, typer.Option(help=f"constant inputs {','.join(ACTUATOR_NAMES)} [%]")
-                      ] = ",".join("0" for _ in ACTUATOR_NAMES),
+    inputs: Annotated[str, typer.Option(help=f"constant inputs {','.join(SIMULATE_INPUTS)} [%]")
+                      ] = ",".join("0" for _ in SIMULATE_INPUTS),
     out: Annotated[Path, typer.Option(help="output folder")] = Path("results/simulate"),
     weather: Annotated[Path | None, _help("weather_file")] = None,
     place: Annotated[str | None, _help("place")] = None,

@@ -14,7 +14,7 @@ from plotly.subplots import make_subplots
 
 from ghmpc.control.base import Economics, Limits
 from ghmpc.control.kpi import SOLVER_LOAD
-from ghmpc.model.actuators import ACTUATOR_SPECS, ActuatorSpec
+from ghmpc.model.actuators import ActuatorSpec
 from ghmpc.model.geometry import Geometry
 from ghmpc.model.model import GreenhouseModel
 from ghmpc.sim.simulator import frame_states
@@ -253,7 +253,7 @@ def climate_figure(frame: pd.DataFrame, limits: Limits) -> go.Figure:
 
 
 def actuation_figure(frame: pd.DataFrame,
-                     actuators: Sequence[ActuatorSpec] = ACTUATOR_SPECS) -> go.Figure:
+                     actuators: Sequence[ActuatorSpec]) -> go.Figure:
     """The input signal of each of the run's ``actuators``. [%]"""
     fig = go.Figure()
     for spec in actuators:

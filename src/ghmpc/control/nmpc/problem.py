@@ -243,7 +243,8 @@ def economic_ocp(model: GreenhouseModel, settings: MPCSettings, economics: Econo
         eq += [False] * n_s
     dosing = m.actuators.delivering("carbon_dioxide") if limits.co2_dosing_stop else ()
     if dosing:  # dosing stops above co2_max: a bound the optimiser cannot outbid
-        rows = [vk[j] - a for j in dosing for a in co2_dosing_allowed(m, x_phys, limits, 100 * vk)]
+        allowed = co2_dosing_allowed(m, x_phys, limits, 100 * vk)
+        rows = [vk[j] - a for j in dosing for a in allowed]
         g.append(ca.vertcat(*rows))
         lbg += [-ca.inf] * len(rows)
         ubg += [0.0] * len(rows)
@@ -302,8 +303,8 @@ def economic_ocp(model: GreenhouseModel, settings: MPCSettings, economics: Econo
 #: Width of the smooth step that stops CO2 dosing at ``co2_max``: dosing is allowed in full
 #: 50 ppm below the limit (99.3 %), half at the limit, 5 % at 30 ppm above it. [ppm]
 CO2_STOP_WIDTH_PPM = 10.0
-#: Dosing the vent stop leaves at full ventilation (fraction of full dosing): between the
-#: bounds 0 <= u <= 0 an interior-point solver's start took twice its iterations.
+#: Dosing the vent stop leaves at full ventilation (fraction of full dosing): it keeps an
+#: interior-point solver off the degenerate bounds 0 <= u <= 0.
 CO2_VENT_STOP_FLOOR = 0.01
 #: Width of the smooth corner where the vent stop begins (softplus). [fraction of the fan]
 CO2_VENT_STOP_CORNER = 0.05
@@ -328,9 +329,8 @@ def co2_dosing_allowed(model: GreenhouseModel, x: Any, limits: Limits,
 
     Each is smooth, so that a derivative-based solver sees no kink; the vent bound is concave
     in the fan's signal, so the set it leaves the two inputs is convex (a logistic step in the
-    fan left the structured SQP stalling on a quarter of the steps of 15 days and 1.2 % of
-    them unconverged, against 0.45 % with this form); and the bounds are separate rather than
-    one product, whose saddle IPOPT's start did not get across."""
+    fan, not concave, made the structured SQP stall far more often); and the bounds are
+    separate rather than one product, whose saddle IPOPT's start did not get across."""
     ppm = model.outputs(x=x, u=ca.DM.zeros(model.n_u))["co2_ppm"]
     bounds = [_smooth_stop(ppm, limits.co2_max, CO2_STOP_WIDTH_PPM)]
     if u is not None and limits.co2_vent_max < 100.0:
