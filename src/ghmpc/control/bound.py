@@ -30,6 +30,7 @@ the planned net differ by the discretisation error, recorded).
 
 from __future__ import annotations
 
+import json
 import logging
 import resource
 import time
@@ -46,6 +47,7 @@ from ghmpc.control.nmpc.settings import MPCSettings
 from ghmpc.control.scaling import SCALING
 from ghmpc.errors import GhmpcError, ParameterError
 from ghmpc.model.model import GreenhouseModel
+from ghmpc.ocp.feasibility import max_violation
 from ghmpc.ocp.solvers import IpoptOptions, nlpsol
 from ghmpc.ocp.watch import StopWhen
 from ghmpc.sim.simulator import frame_states
@@ -56,8 +58,28 @@ log = logging.getLogger(__name__)
 #: day at 120 s, docs/control.md, "The clairvoyant bound") fits any host that runs the MPC;
 #: its time grows faster than the period.
 MAX_INTERVALS = 14_400
-#: IPOPT's iteration cap for the whole-period problem.
+#: IPOPT's iteration cap for the whole-period problem of a period that is not windowed, and
+#: for each window.
 MAX_ITER = 1000
+#: A period longer than a window's :data:`WINDOW_S` and :data:`OVERLAP_S` is solved window by
+#: window: each window keeps this much of its plan [s] ...
+WINDOW_S = 86_400.0
+#: ... and plans this much beyond it [s], so that the kept day does not end as if the world
+#: did (no terminal value: without the overlap, a window's plan runs its stocks down).
+OVERLAP_S = 6 * 3600.0
+#: IPOPT's iteration cap for the whole-period polish of the stitched windows' plan.
+POLISH_MAX_ITER = 200
+#: The polish's IPOPT options: warm started at the stitched plan and its multipliers with a
+#: small barrier parameter (3 days of the market default: 43 iterations to the whole-period
+#: optimum, against 132 from the stitched plan cold and 87 from the guide cold).
+POLISH_IPOPT: dict[str, Any] = {
+    "max_iter": POLISH_MAX_ITER,
+    "extra": {"warm_start_init_point": "yes", "mu_init": 1e-4,
+              "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6,
+              "warm_start_slack_bound_push": 1e-6}}
+#: Largest constraint violation (scaled) of a plan whose planned net is trusted when the
+#: played-back plan is chosen.
+PLAN_FEASIBLE_TOL = 1e-5
 #: The planned terms of each interval, in the order of :attr:`BoundSolution.terms` columns.
 TERMS = ("crop", "energy", "emissions", "limit_cost")
 
@@ -122,6 +144,11 @@ class BoundSolution:
     guess_net: float = float("nan")
     #: wall time of the closed loop that made the first guess (0: none) [s]
     guide_s: float = 0.0
+    #: which plan is played back: ``solved`` (the whole-period solve's), ``stitched`` (the
+    #: windows') or ``guide`` (the first guess's)
+    plan: str = "solved"
+    #: a windowed period's windows: their count, iterations, time, statuses and the polish's
+    windows: dict[str, Any] = field(default_factory=dict)
 
     @property
     def planned_net(self) -> float:
@@ -143,6 +170,7 @@ class BoundSolution:
                 "variables": self.n_variables,
                 "constraints": self.n_constraints, "derivatives": self.derivatives,
                 "primal_infeasibility": self.primal_infeasibility,
+                "plan": self.plan, "windows": self.windows,
                 **{f"planned_{k}_eur": float(self.terms[:, j].sum())
                    for j, k in enumerate(TERMS)}}
 
@@ -153,7 +181,8 @@ class BoundSolution:
                             self.n_constraints, self.primal_infeasibility, self.rss_before_mb,
                             self.guess_net, self.guide_s])
         return {"u": self.u, "terms": self.terms, "scalars": scalars,
-                "status": np.array(self.status), "derivatives": np.array(self.derivatives)}
+                "status": np.array(self.status), "derivatives": np.array(self.derivatives),
+                "plan": np.array(self.plan), "windows": np.array(json.dumps(self.windows))}
 
     @classmethod
     def from_arrays(cls, a: dict[str, np.ndarray]) -> BoundSolution:
@@ -164,7 +193,9 @@ class BoundSolution:
                    peak_rss_mb=float(sc[5]), n_variables=int(sc[6]),
                    n_constraints=int(sc[7]), derivatives=str(a["derivatives"]),
                    primal_infeasibility=float(sc[8]), rss_before_mb=float(sc[9]),
-                   guess_net=float(sc[10]), guide_s=float(sc[11]))
+                   guess_net=float(sc[10]), guide_s=float(sc[11]),
+                   plan=str(a["plan"]) if "plan" in a else "solved",
+                   windows=json.loads(str(a["windows"])) if "windows" in a else {})
 
 
 def bound_record(solved: dict[str, Any], kpis: dict[str, Any], crop_offset_eur: float
@@ -233,9 +264,10 @@ def _derivatives(ocp: EconomicOCP, compiled: bool) -> tuple[dict[str, Any], str]
 def _columns(ocp: EconomicOCP, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The stage states, controls and next states of plan ``w``, one column per interval."""
     lay, n = ocp.layout, ocp.layout.n
-    return (np.column_stack([w[lay.z(k)] for k in range(n)]),
-            np.column_stack([w[lay.w(k)] for k in range(n)]),
-            np.column_stack([w[lay.z(k + 1)] for k in range(n)]))
+    blk = lay.nz + lay.nw_stage
+    Wm = w[: n * blk].reshape(n, blk).T
+    Zn = np.column_stack([Wm[: lay.nz, 1:], w[n * blk:, None]])
+    return Wm[: lay.nz], Wm[lay.nz:], Zn
 
 
 def _plan_terms(ocp: EconomicOCP, w: np.ndarray, D: np.ndarray, S: np.ndarray) -> np.ndarray:
@@ -253,6 +285,7 @@ def _fill_slacks(ocp: EconomicOCP, w: np.ndarray, D: np.ndarray, S: np.ndarray) 
     Z, Wk, Zn = _columns(ocp, w)
     # the stage's rows after the dynamics: excess / unit - slack (<= 0); with slack 0 they
     # are the excess in slack units
+    Wk = Wk.copy()
     Wk[lay.slacks, :] = 0.0
     G = np.array(ocp.stage.map(lay.n)(Z, Wk, Zn, D[:-1].T, S)[0])
     excess = G[ocp.row_limits: ocp.row_limits + lay.n_s, :]
@@ -270,23 +303,120 @@ def _log_progress(iteration: int, f: float) -> None:
         log.info("bound: IPOPT iteration %d, planned net %.2f EUR", iteration, -f)
 
 
-def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt: float,
-                x0: np.ndarray, series: Series, n: int, *, jit: bool | None = None,
-                u_prev: np.ndarray | None = None, verbose: bool = False,
-                ipopt: dict[str, object] | None = None,
-                guess_inputs: np.ndarray | None = None,
-                guess_states: np.ndarray | None = None) -> BoundSolution:
-    """The clairvoyant plan of ``n`` intervals of ``dt`` from the physical state ``x0`` over
-    the first ``n + 1`` rows of ``series`` (see the module docstring); ``ipopt``: further
-    IPOPT options by name; ``guess_inputs``: the (n, n_u) inputs [%] of a plan to start from
-    and ``guess_states`` the (n + 1, 11) physical states they drove the plant through (each
-    interval's collocation filled from its state), else every actuator off; a guess whose
-    constraints are not finite is replaced by that."""
-    n = check_intervals(n)
-    if len(series.times) < n + 1:
-        raise ParameterError("bound series rows", len(series.times), f">= {n + 1}")
-    t0 = time.perf_counter()
-    st = bound_settings(dt, jit)
+class _BestIterate(StopWhen):
+    """:class:`StopWhen` that also keeps the best feasible iterate of a solve (the lowest
+    objective among those within :data:`PLAN_FEASIBLE_TOL` of every bound and constraint):
+    a solve that ends at its iteration cap on an infeasible iterate still yields a plan."""
+
+    def __init__(self, nx: int, ng: int, np_: int) -> None:
+        super().__init__(nx, ng, np_, interrupt.requested, _log_progress)
+        self.bounds: tuple[np.ndarray, ...] = ()
+        self.best: tuple[np.ndarray, float, float, int] | None = None
+
+    def arm(self, *bounds: np.ndarray) -> None:
+        """Forget the last solve; the next one is judged against these bounds (lbx, ubx,
+        lbg, ubg)."""
+        self.bounds, self.best, self.iterations = bounds, None, 0
+
+    def observe(self, x: np.ndarray, f: np.ndarray, g: np.ndarray, lam_x: np.ndarray,
+                lam_g: np.ndarray) -> bool:
+        fx = float(f[0])
+        if np.isfinite(fx) and (self.best is None or fx < self.best[1]):
+            viol = max_violation(x, g, *self.bounds)
+            if viol <= PLAN_FEASIBLE_TOL:
+                self.best = (np.array(x), fx, viol, self.iterations)
+        return super().observe(x, f, g, lam_x, lam_g)
+
+
+@dataclass
+class _Problem:
+    """One bound NLP over ``n`` intervals of ``dt``, built once and solved from any start
+    state over any rows of the series (the windows of one length share one)."""
+
+    ocp: EconomicOCP
+    solver: Any
+    derivatives: str
+    u_min: tuple[float, ...]
+    u_max: tuple[float, ...]
+    #: the solver's iteration callback (CasADi holds no reference to it)
+    stop: _BestIterate
+
+    @property
+    def n(self) -> int:
+        return self.ocp.layout.n
+
+    def data(self, series: Series, start: int) -> tuple[np.ndarray, np.ndarray]:
+        """The (n + 1, 7) disturbances and the stage signals of the intervals ``start`` ..
+        ``start + n - 1`` of ``series``."""
+        rows = slice(start, start + self.n + 1)
+        fc = Forecast(series.disturbances[rows], series.price[rows],
+                      series.carbon_intensity[rows], series.window(start, self.n + 1))
+        signals = self.ocp.params.signals
+        return (np.asarray(fc.disturbances, float),
+                signals.pack({name: fc.signal(name) for name in signals.names}, self.n))
+
+    def guess(self, z0: np.ndarray, D: np.ndarray, S: np.ndarray, v_prev: np.ndarray,
+              inputs: np.ndarray | None, states: np.ndarray | None) -> np.ndarray:
+        """A first guess from the (n, n_u) ``inputs`` [%] and the (n + 1, 11) scaled
+        ``states`` (each interval's collocation points from its state), slacks filled;
+        every actuator off if that guess is not finite."""
+        ocp = self.ocp
+        guess = ocp.initial_guess(z0, D, v_prev, inputs=inputs, states=states)
+        if not _fill_slacks(ocp, guess, D, S):
+            log.warning("bound: the guided first guess is not finite; starting from every "
+                        "actuator off")
+            guess = ocp.initial_guess(z0, D, v_prev)
+            _fill_slacks(ocp, guess, D, S)
+        return guess
+
+    def solve(self, z0: np.ndarray, D: np.ndarray, S: np.ndarray, v_prev: np.ndarray,
+              guess: np.ndarray, lam_x: np.ndarray | None = None,
+              lam_g: np.ndarray | None = None) -> dict[str, Any]:
+        """IPOPT from ``guess`` (and multipliers ``lam_x``, ``lam_g``) with the first state
+        fixed at ``z0``: the plan ``w``, its multipliers, status, iterations, wall and CPU
+        time and its largest constraint violation (scaled)."""
+        ocp, lay = self.ocp, self.ocp.layout
+        p = ocp.params.pack(z0, D.T, S, v_prev / 100.0)
+        if not np.all(np.isfinite(p)):
+            raise ParameterError("bound inputs", "NaN in the series or the initial state",
+                                 "finite weather, prices, carbon intensity and state")
+        lbw, ubw = ocp.lbw.copy(), ocp.ubw.copy()
+        lbw[lay.z(0)] = z0
+        ubw[lay.z(0)] = z0
+        warm = {} if lam_x is None else {"lam_x0": lam_x, "lam_g0": lam_g}
+        self.stop.arm(lbw, ubw, ocp.lbg, ocp.ubg)
+        t_wall, t_cpu = time.perf_counter(), time.process_time()
+        sol = self.solver(x0=guess, p=p, lbx=lbw, ubx=ubw, lbg=ocp.lbg, ubg=ocp.ubg, **warm)
+        wall, cpu = time.perf_counter() - t_wall, time.process_time() - t_cpu
+        stats = self.solver.stats()
+        status = str(stats.get("return_status", "unknown"))
+        w = np.array(sol["x"]).ravel()
+        if not np.all(np.isfinite(w)):
+            raise GhmpcError(f"the bound's solve ended with non-finite values ({status})")
+        g = np.array(sol["g"]).ravel()
+        log.debug("bound solver times: %s", {k: round(v, 2) for k, v in stats.items()
+                                             if k.startswith("t_wall") and v > 0.1})
+        return {"w": w, "lam_x": np.array(sol["lam_x"]).ravel(),
+                "lam_g": np.array(sol["lam_g"]).ravel(), "f": float(sol["f"]),
+                "status": status, "iterations": int(stats.get("iter_count", 0)),
+                "wall_s": wall, "cpu_s": cpu,
+                "violation": max_violation(w, g, lbw, ubw, ocp.lbg, ocp.ubg),
+                "best": self.stop.best}
+
+    def inputs(self, w: np.ndarray) -> np.ndarray:
+        """The (n, n_u) inputs [%] of plan ``w``, within the plant's bounds."""
+        lay = self.ocp.layout
+        blk = lay.nz + lay.nw_stage
+        u = w[: lay.n * blk].reshape(lay.n, blk)[:, lay.nz: lay.nz + lay.nu] * 100.0
+        u = np.clip(u, self.u_min, self.u_max)
+        u[:, self.ocp.inactive] = 0.0
+        return u
+
+
+def _problem(model: GreenhouseModel, economics: Economics, limits: Limits,
+             st: MPCSettings, n: int, backend: IpoptOptions) -> _Problem:
+    """The bound's NLP over ``n`` intervals and its IPOPT instance (``backend``), whose
+    iterations a signal stops (:mod:`ghmpc.interrupt`) and a long solve logs."""
     lower, upper = model.input_bounds
     u_min, u_max = tuple(lower), tuple(100.0 for _ in upper)
     ocp = economic_ocp(model, st, bound_economics(economics), limits, u_min, u_max,
@@ -294,69 +424,198 @@ def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt
     # the terminal function is the zero tail's: left out of the problem
     nlp = {**ocp.nlp, "f": ocp.horizon.plain(ocp.stage, None)["f"]}
     opts, how = _derivatives(ocp, st.compiled)
-    backend = IpoptOptions(print_level=5 if verbose else 0, tol=st.tol, max_iter=st.max_iter,
-                           acceptable_tol=1e-4, acceptable_iter=5, mu_strategy="monotone",
-                           mumps_permuting_scaling=0, mumps_scaling=0,
-                           extra={**({"print_timing_statistics": "yes"} if verbose else {}),
-                                  **(ipopt or {})})
     # a signal stops the solve at IPOPT's next iteration, and the closed loop then stops the
     # run (ghmpc.interrupt): a long solve is not waited for
-    stop = StopWhen(ocp.layout.size, ocp.ng, ocp.params.size, interrupt.requested,
-                    _log_progress)
+    stop = _BestIterate(ocp.layout.size, ocp.ng, ocp.params.size)
     solver = nlpsol("bound", nlp, {"print_time": False, "iteration_callback": stop, **opts},
                     backend)
-    fc = Forecast(series.disturbances[: n + 1], series.price[: n + 1],
-                  series.carbon_intensity[: n + 1], series.window(0, n + 1))
+    return _Problem(ocp, solver, how, u_min, u_max, stop)
+
+
+def window_intervals(dt: float) -> tuple[int, int]:
+    """The intervals of ``dt`` each window of a long period keeps (:data:`WINDOW_S`) and
+    plans beyond them (:data:`OVERLAP_S`), at least one each."""
+    return max(1, round(WINDOW_S / dt)), max(1, round(OVERLAP_S / dt))
+
+
+def _ipopt(st: MPCSettings, verbose: bool, ipopt: dict[str, object] | None,
+           **changes: Any) -> IpoptOptions:
+    extra = {**({"print_timing_statistics": "yes"} if verbose else {}),
+             **changes.pop("extra", {}), **(ipopt or {})}
+    return IpoptOptions(**{"print_level": 5 if verbose else 0, "tol": st.tol,
+                           "max_iter": st.max_iter, "acceptable_tol": 1e-4,
+                           "acceptable_iter": 5, "mu_strategy": "monotone",
+                           "mumps_permuting_scaling": 0, "mumps_scaling": 0, **changes},
+                        extra=extra)
+
+
+def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt: float,
+                x0: np.ndarray, series: Series, n: int, *, jit: bool | None = None,
+                u_prev: np.ndarray | None = None, verbose: bool = False,
+                ipopt: dict[str, object] | None = None,
+                guess_inputs: np.ndarray | None = None,
+                guess_states: np.ndarray | None = None,
+                window: tuple[int, int] | None = None) -> BoundSolution:
+    """The clairvoyant plan of ``n`` intervals of ``dt`` from the physical state ``x0`` over
+    the first ``n + 1`` rows of ``series`` (see the module docstring); ``ipopt``: further
+    IPOPT options by name; ``guess_inputs``: the (n, n_u) inputs [%] of a plan to start from
+    and ``guess_states`` the (n + 1, 11) physical states they drove the plant through (each
+    interval's collocation filled from its state), else every actuator off; a guess whose
+    constraints are not finite is replaced by that.
+
+    ``window``: the intervals each window keeps and plans beyond them (default
+    :func:`window_intervals`); a period longer than both is solved window by window,
+    stitched and polished (module docstring). The plan played back is the best by planned
+    net of the solve, the stitched windows' and the guess (which must come from a plant's
+    trajectory); :attr:`BoundSolution.plan` says which."""
+    n = check_intervals(n)
+    if len(series.times) < n + 1:
+        raise ParameterError("bound series rows", len(series.times), f">= {n + 1}")
+    keep, overlap = window_intervals(dt) if window is None else window
+    if keep < 1 or overlap < 1:
+        raise ParameterError("bound window", window, "at least one interval kept and one "
+                             "of overlap")
+    t0 = time.perf_counter()
+    st = bound_settings(dt, jit)
+    windowed = n > keep + overlap
+    # a windowed period's whole-period solve polishes the stitched plan: warm started, a
+    # small barrier, a bounded number of iterations
+    backend = _ipopt(st, verbose, ipopt, **(POLISH_IPOPT if windowed else {}))
+    whole = _problem(model, economics, limits, st, n, backend)
+    ocp, lay = whole.ocp, whole.ocp.layout
     v_prev = np.zeros(model.n_u) if u_prev is None else np.asarray(u_prev, float)
     z0 = ocp.state_variable(SCALING.to_scaled(np.asarray(x0, float)), v_prev / 100.0)
-    D = np.asarray(fc.disturbances, float)
-    signals = ocp.params.signals
-    S = signals.pack({name: fc.signal(name) for name in signals.names}, n)
-    p = ocp.params.pack(z0, D.T, S, v_prev / 100.0)
-    if not np.all(np.isfinite(p)):
+    D, S = whole.data(series, 0)
+    if not (np.all(np.isfinite(D)) and np.all(np.isfinite(S)) and np.all(np.isfinite(z0))):
         raise ParameterError("bound inputs", "NaN in the series or the initial state",
                              "finite weather, prices, carbon intensity and state")
-    lay = ocp.layout
-    lbw, ubw = ocp.lbw.copy(), ocp.ubw.copy()
-    lbw[lay.z(0)] = z0
-    ubw[lay.z(0)] = z0
     scaled = None if guess_states is None else np.array(
         [SCALING.to_scaled(np.asarray(x, float)) for x in guess_states])
-    guess = ocp.initial_guess(z0, D, v_prev, inputs=guess_inputs, states=scaled)
-    if not _fill_slacks(ocp, guess, D, S):
-        log.warning("bound: the guided first guess is not finite; starting from every "
-                    "actuator off")
-        guess = ocp.initial_guess(z0, D, v_prev)
-        _fill_slacks(ocp, guess, D, S)
-    guess_net = float(_plan_terms(ocp, guess, D, S).sum())
+    guide = whole.guess(z0, D, S, v_prev, guess_inputs, scaled)
+    guess_terms = _plan_terms(ocp, guide, D, S)
     build_s = time.perf_counter() - t0
     rss_before = peak_rss_mb()
-    t_wall, t_cpu = time.perf_counter(), time.process_time()
-    sol = solver(x0=guess, p=p, lbx=lbw, ubx=ubw, lbg=ocp.lbg, ubg=ocp.ubg)
-    wall, cpu = time.perf_counter() - t_wall, time.process_time() - t_cpu
-    stats = solver.stats()
-    status = str(stats.get("return_status", "unknown"))
-    w = np.array(sol["x"]).ravel()
-    if not np.all(np.isfinite(w)):
-        raise GhmpcError(f"the bound's solve ended with non-finite values ({status})")
-    g = np.array(sol["g"]).ravel()
-    viol = float(max(np.max(np.maximum(ocp.lbg - g, 0.0), initial=0.0),
-                     np.max(np.maximum(g - ocp.ubg, 0.0), initial=0.0)))
-    u = np.vstack([w[lay.w(k)][: model.n_u] * 100.0 for k in range(n)])
-    u = np.clip(u, u_min, u_max)
-    u[:, ocp.inactive] = 0.0
+    windows: dict[str, Any] = {}
+    start, lam_x, lam_g = guide, None, None
+    if windowed:
+        stitched = _stitch(model, economics, limits, st, verbose, ipopt, series, n, z0,
+                           v_prev, guess_inputs, scaled, keep, overlap)
+        windows = stitched["record"]
+        if stitched["status"] == "User_Requested_Stop":  # the closed loop stops the run
+            return BoundSolution(
+                u=whole.inputs(guide), terms=guess_terms, objective=-float(guess_terms.sum()),
+                status=stitched["status"], iterations=windows["windows_iterations"],
+                wall_s=windows["windows_wall_s"], cpu_s=windows["windows_cpu_s"],
+                build_s=build_s, peak_rss_mb=peak_rss_mb(), n_variables=lay.size,
+                n_constraints=int(ocp.ng), derivatives=whole.derivatives,
+                rss_before_mb=rss_before, guess_net=float(guess_terms.sum()), plan="guide",
+                windows=windows)
+        start, lam_x, lam_g = stitched["w"], stitched["lam_x"], stitched["lam_g"]
+        windows["stitched_planned_net_eur"] = float(_plan_terms(ocp, start, D, S).sum())
+    res = whole.solve(z0, D, S, v_prev, start, lam_x, lam_g)
+    res["wall_s"] += windows.get("windows_wall_s", 0.0)
+    res["cpu_s"] += windows.get("windows_cpu_s", 0.0)
+    if windowed:
+        windows.update(polish_iterations=res["iterations"], polish_status=res["status"])
+        res["iterations"] += windows["windows_iterations"]
+    # the plan played back: the best feasible one by planned net
+    candidates = {"solved": (res["w"], res["violation"])}
+    if res["best"] is not None and res["status"] != "Solve_Succeeded":
+        candidates["best_iterate"] = (res["best"][0], res["best"][2])
+        if windowed:
+            windows["polish_best_iterate"] = res["best"][3]
+    if windowed:
+        candidates["stitched"] = (start, windows["stitched_violation"])
+    if guess_inputs is not None and guess_states is not None:
+        candidates["guide"] = (guide, 0.0)
+    nets = {name: float(_plan_terms(ocp, w, D, S).sum())
+            for name, (w, viol) in candidates.items() if viol <= PLAN_FEASIBLE_TOL}
+    plan = max(nets, key=lambda name: nets[name]) if nets else "solved"
+    if plan != "solved":
+        log.info("bound: the %s plan (planned net %.2f EUR) is played back, not the "
+                 "solve's (%s, planned net %.2f EUR)", plan, nets[plan], res["status"],
+                 -res["f"])
+    w, viol = candidates[plan]
     terms = _plan_terms(ocp, w, D, S)
-    iters = int(stats.get("iter_count", 0))
-    log.debug("bound solver times: %s", {k: round(v, 2) for k, v in stats.items()
-                                         if k.startswith("t_wall") and v > 0.1})
-    log.info("bound: %s after %d iterations, %.1f s, planned net %.2f EUR", status, iters,
-             wall, terms.sum())
-    return BoundSolution(u=u, terms=terms, objective=float(sol["f"]), status=status,
-                         iterations=iters, wall_s=wall, cpu_s=cpu, build_s=build_s,
+    log.info("bound: %s after %d iterations, %.1f s, planned net %.2f EUR (%s plan)",
+             res["status"], res["iterations"], res["wall_s"], terms.sum(), plan)
+    return BoundSolution(u=whole.inputs(w), terms=terms, objective=-float(terms.sum()),
+                         status=res["status"], iterations=res["iterations"],
+                         wall_s=res["wall_s"], cpu_s=res["cpu_s"], build_s=build_s,
                          peak_rss_mb=peak_rss_mb(), rss_before_mb=rss_before,
-                         n_variables=lay.size, guess_net=guess_net,
-                         n_constraints=int(ocp.ng), derivatives=how,
-                         primal_infeasibility=viol)
+                         n_variables=lay.size, guess_net=float(guess_terms.sum()),
+                         n_constraints=int(ocp.ng), derivatives=whole.derivatives,
+                         primal_infeasibility=viol, plan=plan, windows=windows)
+
+
+def _stitch(model: GreenhouseModel, economics: Economics, limits: Limits, st: MPCSettings,
+            verbose: bool, ipopt: dict[str, object] | None, series: Series, n: int,
+            z0: np.ndarray, v_prev: np.ndarray, guess_inputs: np.ndarray | None,
+            scaled: np.ndarray | None, keep: int, overlap: int) -> dict[str, Any]:
+    """The windows of a long period, stitched: each plans ``keep + overlap`` intervals (up
+    to the period's end) from the previous one's state at its start, starting from the
+    previous window's plan over the overlap and the guide after it; the first ``keep``
+    intervals of each (all of the last) are the stitched plan, with their multipliers.
+    Stops after the window in which a stop was requested (``status``)."""
+    blk = st_blk = 0
+    problems: dict[int, _Problem] = {}
+    backend = _ipopt(st, verbose, ipopt)
+    record: dict[str, Any] = {"windows": 0, "windows_iterations": 0, "windows_wall_s": 0.0,
+                              "windows_cpu_s": 0.0, "window_statuses": {},
+                              "keep_intervals": keep, "overlap_intervals": overlap}
+    w_all = lam_x_all = lam_g_all = np.zeros(0)
+    z_start, s, prev, status = z0, 0, None, ""
+    worst = 0.0
+    while s < n:
+        m = min(keep + overlap, n - s)
+        last = s + m == n
+        kept = m if last else keep
+        prob = problems.get(m)
+        if prob is None:
+            prob = problems[m] = _problem(model, economics, limits, st, m, backend)
+        lay = prob.ocp.layout
+        if not blk:
+            blk, st_blk = lay.nz + lay.nw_stage, prob.ocp.ng_stage
+            size = n * blk + lay.nz
+            w_all, lam_x_all = np.zeros(size), np.zeros(size)
+            lam_g_all = np.zeros(n * st_blk)
+        D, S = prob.data(series, s)
+        guess = prob.guess(z_start, D, S, v_prev,
+                           None if guess_inputs is None else guess_inputs[s: s + m],
+                           None if scaled is None else scaled[s: s + m + 1])
+        if prev is not None:  # the overlap as the previous window planned it
+            shared = min(overlap, m)
+            guess[: shared * blk] = prev[keep * blk: (keep + shared) * blk]
+            guess[lay.z(0)] = z_start
+        res = prob.solve(z_start, D, S, v_prev, guess)
+        w = res["w"]
+        record["windows"] += 1
+        record["windows_iterations"] += res["iterations"]
+        record["windows_wall_s"] += res["wall_s"]
+        record["windows_cpu_s"] += res["cpu_s"]
+        counts = record["window_statuses"]
+        counts[res["status"]] = counts.get(res["status"], 0) + 1
+        worst = max(worst, res["violation"])
+        log.info("bound: window %d (intervals %d-%d of %d): %s after %d iterations, %.1f s",
+                 record["windows"], s, s + m, n, res["status"], res["iterations"],
+                 res["wall_s"])
+        if res["status"] == "User_Requested_Stop":
+            status = res["status"]
+            break
+        span = slice(s * blk, (s + kept) * blk)
+        w_all[span] = w[: kept * blk]
+        lam_x_all[span] = res["lam_x"][: kept * blk]
+        if s > 0:  # the window's fixed first state is free in the whole period
+            lam_x_all[s * blk: s * blk + lay.nz] = 0.0
+        lam_g_all[s * st_blk: (s + kept) * st_blk] = res["lam_g"][: kept * st_blk]
+        z_start = w[lay.z(kept)].copy()
+        if last:
+            w_all[n * blk:] = z_start
+            lam_x_all[n * blk:] = res["lam_x"][m * blk:]
+        prev, s = w, s + kept
+    record["stitched_violation"] = worst
+    return {"w": w_all, "lam_x": lam_x_all, "lam_g": lam_g_all, "status": status,
+            "record": record}
 
 
 def guide_inputs(model: GreenhouseModel, economics: Economics, limits: Limits, dt: float,
@@ -399,6 +658,9 @@ class ClairvoyantBound:
     horizon: int = 0
     solution: BoundSolution | None = None
     derivatives: str = "IPOPT (MUMPS), one whole-period solve"
+    #: the intervals each window of a long period keeps and plans beyond them (None:
+    #: :func:`window_intervals`)
+    window: tuple[int, int] | None = None
 
     def __post_init__(self) -> None:
         check_intervals(self.n_steps)
@@ -430,9 +692,11 @@ class ClairvoyantBound:
             self.solution = solve_bound(self.model, self.economics, self.limits, self.dt, x,
                                         self._series, self.n_steps, jit=self.jit,
                                         u_prev=self._u_prev, guess_inputs=guess,
-                                        guess_states=states)
+                                        guess_states=states, window=self.window)
             self.solution.guide_s = guide_s
-            self.derivatives = f"IPOPT (MUMPS), one whole-period solve; {self.solution.derivatives}"
+            how = ("windows stitched, one whole-period polish" if self.solution.windows else
+                   "one whole-period solve")
+            self.derivatives = f"IPOPT (MUMPS), {how}; {self.solution.derivatives}"
             wall = self.solution.wall_s
         sol = self.solution
         info = {f"plan_{t}_eur": float(sol.terms[k, j]) for j, t in enumerate(TERMS)}
