@@ -14,6 +14,19 @@ the whole period as its horizon and the KPIs' net as its objective:
   ledger's alone;
 * the input bounds of the plant and the CO2 dosing stop, no rate limit.
 
+A period longer than a window (:data:`WINDOW_S` kept and :data:`OVERLAP_S` beyond it, 1 day
+and 6 h) is not solved from its first guess in one go (15 days at 120 s would take about
+2,500 IPOPT iterations): the windows are solved one after the other, each from the state
+the previous one planned at its start, and the kept part of each (all of the last) is
+stitched into a plan of the whole period, which is a feasible point of the whole-period
+problem (each window meets the same dynamics and bounds, and each starts where the previous
+one ended). Its multipliers are stitched too, and one whole-period solve polishes it, warm
+started with a small barrier parameter and at most :data:`POLISH_MAX_ITER` iterations. The
+plan played back is the best by planned net among the polish's result, the best feasible
+iterate the polish went through, the stitched plan and the first guess (the guide's closed
+loop), each only if it meets the constraints within :data:`PLAN_FEASIBLE_TOL`
+(:attr:`BoundSolution.plan` says which): the bound is never below its guide.
+
 :class:`ClairvoyantBound` is a controller (``bound`` in :mod:`ghmpc.control.registry`): the
 closed loop hands it the plant's own series before the first step (:meth:`foresee`), it solves
 at step 0 from the measured state and then applies its plan interval by interval, so the plant
@@ -93,6 +106,20 @@ HOW_A_BOUND = (
     "Played back to the plant, its realised net is therefore at most the optimum: an "
     "estimate of the bound from below. A controller whose net exceeded it would show that "
     "the optimum found is not the global one.")
+#: How a windowed period is solved, for bound.json.
+WINDOWED = (
+    "overlapping windows (solver windows: keep_intervals kept, overlap_intervals beyond), each "
+    "from the state the previous one planned at its start and started from the previous "
+    "window's plan over the overlap and the initial guess after it; their kept parts "
+    "stitched into a feasible point of the whole-period problem (stitched_planned_net_eur), "
+    "with their multipliers, and polished by one warm-started whole-period IPOPT solve of "
+    "at most POLISH_MAX_ITER iterations (polish_status, polish_iterations)")
+#: What the played-back plan can be, for bound.json.
+PLANS = ("the best by planned net of those that meet the constraints within "
+         f"{PLAN_FEASIBLE_TOL:g}: solved (the last solve's result), best_iterate (the best "
+         "feasible iterate of a solve that did not converge), stitched (the windows') and "
+         "guide (the initial guess, the economic MPC's closed loop); every one is a feasible "
+         "input sequence on dt")
 #: Why the bound's CPU time is not charged, for bound.json and the report.
 SOLVER_ENERGY = (
     "The bound's solve is an offline computation, not a controller's: its CPU time is not "
@@ -217,7 +244,7 @@ def bound_record(solved: dict[str, Any], kpis: dict[str, Any], crop_offset_eur: 
             "solver_status", "converged", "iterations", "solve_wall_s", "solve_cpu_s",
             "build_s", "peak_rss_mb", "rss_before_solve_mb", "guess_planned_net_eur",
             "guide_wall_s", "variables", "constraints", "derivatives",
-            "primal_infeasibility")},
+            "primal_infeasibility", "plan", "windows") if k in solved},
         "planned_terms_eur": {k: float(solved[f"planned_{k}_eur"]) for k in TERMS},
         "control_grid": {
             "dt_s": dt, "intervals": int(solved["intervals"]),
@@ -233,6 +260,9 @@ def bound_record(solved: dict[str, Any], kpis: dict[str, Any], crop_offset_eur: 
         "initial_guess": "the economic MPC's closed loop on the actual weather (its inputs "
                          "and the plant's states, each interval's collocation points from "
                          "its state): solver guess_planned_net_eur, guide_wall_s",
+        "method": (WINDOWED if solved.get("windows") else
+                   "one whole-period IPOPT solve from the initial guess"),
+        "played_back": f"the {solved.get('plan', 'solved')} plan ({PLANS})",
         "how_it_is_a_bound": HOW_A_BOUND,
         "solver_energy": SOLVER_ENERGY,
         "local_optimum": "IPOPT finds a local optimum of a nonconvex problem; another start "
