@@ -12,6 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from ghmpc.cli import app
+from ghmpc.control import bound
 from ghmpc.control.bound import MAX_INTERVALS
 from ghmpc.control.report import SHARE_LABEL, bound_shares
 from ghmpc.scenario.run import run_scenario
@@ -30,6 +31,20 @@ SHORT = ["--days", "0.05", "--dt", "300", "--offline"]
 def league():
     return {c: run_scenario(RunSettings(controller=c, **COMMON))
             for c in ("none", "rule", "nempc", "bound")}
+
+
+#: Windows of 2 h kept and 30 min beyond (24 and 6 intervals of 300 s): the six hours in
+#: three windows, the last one to the end, then the whole-period polish.
+WINDOWS = {"WINDOW_S": 7200.0, "OVERLAP_S": 1800.0}
+
+
+@pytest.fixture(scope="module")
+def windowed():
+    """The bound of the league's six hours solved window by window."""
+    with pytest.MonkeyPatch.context() as mp:
+        for name, value in WINDOWS.items():
+            mp.setattr(bound, name, value)
+        return run_scenario(RunSettings(controller="bound", **COMMON))
 
 
 def test_no_controller_earns_more_than_the_bound(league):
@@ -57,6 +72,64 @@ def test_the_plant_realises_the_plan(league):
     plan = run.result.frame["plan_profit_eur"].to_numpy()[:-1]
     assert np.isfinite(plan).all()
     assert plan.sum() == pytest.approx(solved["planned_net_eur"], abs=1e-9)
+
+
+def test_the_windowed_bound_is_a_bound_the_plant_realises(league, windowed):
+    """A period longer than a window is solved window by window, stitched and polished: its
+    played-back plan still earns more than every controller, at least its first guess and
+    the stitched plan as planned, and the plant realises what it planned."""
+    solved = windowed.result.stats["bound"]
+    win = solved["windows"]
+    assert win["windows"] == 3 and (win["keep_intervals"], win["overlap_intervals"]) == (24, 6)
+    assert win["windows_iterations"] + win["polish_iterations"] == solved["iterations"]
+    assert win["stitched_violation"] <= bound.PLAN_FEASIBLE_TOL
+    assert solved["plan"] in ("solved", "best_iterate", "stitched")
+    assert solved["planned_net_eur"] >= max(solved["guess_planned_net_eur"],
+                                            win["stitched_planned_net_eur"]) - 1e-9
+    net = windowed.kpis["net"]
+    for c in ("none", "rule", "nempc"):
+        assert net >= league[c].kpis["net"], (c, net, league[c].kpis["net"])
+    assert abs(net - solved["planned_net_eur"]) <= PLAYBACK_TOL_EUR
+    # the polish ends where the whole-period solve does, or better
+    assert net >= league["bound"].kpis["net"] - 1e-3
+    plan = windowed.result.frame["plan_profit_eur"].to_numpy()[:-1]
+    assert plan.sum() == pytest.approx(solved["planned_net_eur"], abs=1e-9)
+
+
+def test_a_solve_cut_short_is_never_below_its_guide():
+    """Windows and polish cut to one IPOPT iteration each: the plan played back is the best
+    feasible one, at least the guide's own (its closed loop's inputs and states)."""
+    from ghmpc.control.bound import guide_inputs, solve_bound
+    from ghmpc.scenario.build import prepare_scenario
+
+    s = RunSettings(days=0.05, dt=300.0, offline=True)
+    inputs = prepare_scenario(s)
+    n = s.n_steps
+    u, states, _ = guide_inputs(inputs.model, s.economics, s.limits, s.dt, inputs.x0,
+                                inputs.series, n, 6)
+    sol = solve_bound(inputs.model, s.economics, s.limits, s.dt, inputs.x0, inputs.series, n,
+                      guess_inputs=u, guess_states=states, window=(4, 2),
+                      ipopt={"max_iter": 1})
+    assert sol.windows["windows"] == 3 and sol.status != "Solve_Succeeded"
+    assert sol.planned_net >= sol.guess_net - 1e-9
+    if sol.plan == "guide":
+        np.testing.assert_allclose(sol.u, u, atol=1e-9)
+
+
+def test_a_signal_stops_the_windows(monkeypatch):
+    """A stop requested during a window's solve ends it at IPOPT's next iteration and no
+    further window is solved."""
+    from ghmpc import interrupt
+    from ghmpc.control.bound import solve_bound
+    from ghmpc.scenario.build import prepare_scenario
+
+    s = RunSettings(days=0.05, dt=300.0, offline=True)
+    inputs = prepare_scenario(s)
+    monkeypatch.setattr(interrupt, "requested", lambda: 2)
+    sol = solve_bound(inputs.model, s.economics, s.limits, s.dt, inputs.x0, inputs.series,
+                      s.n_steps, window=(4, 2))
+    assert sol.status == "User_Requested_Stop" and sol.windows["windows"] == 1
+    assert sol.iterations <= 1
 
 
 def test_the_bound_is_not_charged_its_solve(league):
