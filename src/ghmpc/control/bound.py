@@ -67,9 +67,9 @@ from ghmpc.sim.simulator import frame_states
 
 log = logging.getLogger(__name__)
 
-#: Most intervals one bound solves: 20 days at 120 s, whose NLP's memory (about 45 MB per
-#: day at 120 s, docs/control.md, "The clairvoyant bound") fits any host that runs the MPC;
-#: its time grows faster than the period.
+#: Most intervals one bound solves: 20 days at 120 s. 15 days took the league process from
+#: 1.0 to 1.8 GB in its solve (docs/control.md, "The clairvoyant bound"), which fits any host
+#: that runs the MPC; its time grows faster than the period.
 MAX_INTERVALS = 14_400
 #: IPOPT's iteration cap for the whole-period problem of a period that is not windowed, and
 #: for each window.
@@ -102,7 +102,9 @@ HOW_A_BOUND = (
     "A causal controller on the same plant, input grid (one input per interval of dt, held "
     "over it) and input bounds earns at most the clairvoyant optimum of the whole period. "
     "This plan is one feasible input sequence of that problem: a local optimum, found by "
-    "IPOPT, of a nonconvex NLP whose dynamics are the Radau collocation of the plant's ODE. "
+    "IPOPT, of a nonconvex NLP whose dynamics are the Radau collocation of the plant's ODE "
+    "(or, where the whole-period solve does not end better, the stitched windows' plan or "
+    "the initial guess: played_back). "
     "Played back to the plant, its realised net is therefore at most the optimum: an "
     "estimate of the bound from below. A controller whose net exceeded it would show that "
     "the optimum found is not the global one.")
