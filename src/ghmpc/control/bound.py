@@ -91,8 +91,10 @@ POLISH_IPOPT: dict[str, Any] = {
               "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6,
               "warm_start_slack_bound_push": 1e-6}}
 #: Largest constraint violation (scaled) of a plan whose planned net is trusted when the
-#: played-back plan is chosen.
-PLAN_FEASIBLE_TOL = 1e-5
+#: played-back plan is chosen. A window that ends at IPOPT's acceptable level leaves the
+#: stitched plan a violation of about 1e-5 (7.4e-6 and 9.8e-6 on 15 days of the two
+#: presets); with a tighter tolerance that plan would give way to the guide's.
+PLAN_FEASIBLE_TOL = 1e-4
 #: The planned terms of each interval, in the order of :attr:`BoundSolution.terms` columns.
 TERMS = ("crop", "energy", "emissions", "limit_cost")
 
