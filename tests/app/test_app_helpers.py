@@ -128,10 +128,12 @@ def test_the_preview_cache_leaves_out_only_settings_the_preview_does_not_use():
         **{k: not getattr(a, k) for k in ("co2_cost", "limit_cost", "co2_dosing_stop")},
         **{k: now[k] * 1.5 for k in ("lettuce_price", "social_cost_co2", "price_air_low",
                                      "price_air_high", "price_co2_high", "price_rh_high")})
-    assert set(changed) == set(main.PREVIEW_IGNORES)
+    day_ahead = {"horizon_hours": 24.0}  # with collocation only: changed on its own
+    assert set(changed) | set(day_ahead) == set(main.PREVIEW_IGNORES)
     b = RunSettings(**base, **changed)
     assert all(now.get(k) != b.to_dict().get(k) for k in changed)
-    assert main.preview_key(a) == main.preview_key(b)
+    assert main.preview_key(a) == main.preview_key(b) == \
+        main.preview_key(RunSettings(**base, **day_ahead))
     one, other = (layers.location_preview(s, layers.build_app_model(s, layers.ActuatorChoice()))
                   for s in (a, b))
     pd.testing.assert_frame_equal(one.weather.weather, other.weather.weather)

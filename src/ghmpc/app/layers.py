@@ -485,7 +485,8 @@ def scenario_widgets(s: RunSettings, weather_folder: Path | None = None
                      f"{start.floor('h').isoformat()}.")
     values: dict[str, Any] = {
         "controller": s.controller, "days": float(s.days), "dt": float(s.dt),
-        "horizon": int(s.horizon), "variant": s.variant, "co2_cost": bool(s.co2_cost),
+        "horizon": int(s.horizon), "horizon_hours": float(s.horizon_hours),
+        "variant": s.variant, "co2_cost": bool(s.co2_cost),
         "solver": s.solver, "shape": s.shape, "length": float(s.length),
         "width": float(s.width), "wall_height": float(s.wall_height),
         "azimuth": float(s.azimuth), "online": not s.offline,

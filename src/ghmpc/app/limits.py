@@ -36,8 +36,19 @@ class RunLimitError(ParameterError):
 
 def step_cost(s: RunSettings) -> int:
     """Closed-loop steps × the horizon of each step's optimisation (1 without one)."""
-    per = int(s.horizon) if registry.has_solver(s.controller) else 1
+    per = mpc_intervals(s) if registry.has_solver(s.controller) else 1
     return int(s.n_steps) * per
+
+
+def mpc_intervals(s: RunSettings) -> int:
+    """The intervals of one MPC optimisation: the horizon's steps, and a day-ahead horizon's
+    coarse ones (:attr:`~ghmpc.control.nmpc.settings.MPCSettings.grid`)."""
+    if not s.horizon_hours:
+        return int(s.horizon)
+    from ghmpc.control.nmpc.settings import MPCSettings
+
+    return MPCSettings(horizon=int(s.horizon), dt=float(s.dt),
+                       horizon_hours=float(s.horizon_hours)).n_intervals
 
 
 def estimated_run_s(controller: str, steps: int, horizon: int,
@@ -69,6 +80,12 @@ def check_run_cost(s: RunSettings, max_cost: int, max_run_s: float) -> None:
     """
     cost = step_cost(s)
     if cost > max_cost:
+        if registry.has_solver(s.controller) and s.horizon_hours:
+            raise RunLimitError(
+                "horizon_hours", s.horizon_hours, f"a shorter day-ahead horizon for a run of "
+                f"{s.n_steps} steps (the host allows {max_cost:,} steps × intervals per "
+                f"optimisation, GHMPC_APP_MAX_COST; this one: {cost:,})",
+                "shorten the day-ahead horizon or the run, or set it to 0")
         if registry.has_solver(s.controller) and s.n_steps <= max_cost:
             raise RunLimitError(
                 "horizon", s.horizon, f"at most {max_horizon(s, max_cost)} steps for a run of "
@@ -80,7 +97,7 @@ def check_run_cost(s: RunSettings, max_cost: int, max_run_s: float) -> None:
             f"GHMPC_APP_MAX_COST; this one is {s.n_steps} × "
             f"{cost // max(1, s.n_steps)} = {cost:,})", "shorten the run or raise the sampling "
             "time")
-    expected = estimated_run_s(s.controller, s.n_steps, s.horizon)
+    expected = estimated_run_s(s.controller, s.n_steps, mpc_intervals(s))
     if expected > max_run_s:
         raise RunLimitError(
             "days", s.days, f"a run expected to take at most {max_run_s / 60:g} min (the "
@@ -101,4 +118,4 @@ def check_job(s: RunSettings, limits: Mapping[str, Any]) -> None:
 
 
 __all__ = ["PRIOR_SETUP_S", "RunLimitError", "check_job", "check_run_cost", "estimated_run_s",
-           "limits_of", "max_horizon", "step_cost"]
+           "limits_of", "max_horizon", "mpc_intervals", "step_cost"]

@@ -69,7 +69,8 @@ FIELD_WIDGETS = ("shape", "length", "width", "wall_height", "roof_tilt", "azimut
                  "forecast_seed", "weather_dataset", "controller", "co2_cost", "co2_max",
                  "t_air_min", "t_air_max", "rh_max", "horizon", "limit_cost",
                  *(f"price_{k}" for k in LIMIT_KEYS), "dt", "days", "solver", "variant",
-                 "seed_weight", "economics", "heat_source", "co2_dosing_stop", "co2_vent_max")
+                 "seed_weight", "economics", "heat_source", "co2_dosing_stop", "co2_vent_max",
+                 "horizon_hours")
 #: The app's own unit of a setting shown scaled: widget key -> (flat key, factor).
 SCALED_WIDGETS = {"social_cost_eur_t": ("social_cost_co2", 1e6),  # EUR/g -> EUR/t
                   "lettuce_price_eur_kg": ("lettuce_price", 1e3)}  # EUR/g -> EUR/kg
@@ -401,6 +402,7 @@ def settings_from_state() -> RunSettings:
     dataset = ss.weather_dataset if mode in ("Offline default site", "Coordinates") else "auto"
     return layers.make_settings(
         controller=ss.controller, days=float(ss.days), dt=float(ss.dt), horizon=int(ss.horizon),
+        horizon_hours=float(ss.horizon_hours),
         start=start_iso(), variant=ss.variant, co2_cost=bool(ss.co2_cost), solver=ss.solver,
         shape=ss.shape, length=float(ss.length), width=float(ss.width),
         wall_height=float(ss.wall_height),
@@ -423,6 +425,17 @@ def settings_from_state() -> RunSettings:
     )
 
 
+def horizon_grid(s: Any) -> str:
+    """The MPC's horizon in words (its intervals and hours) of settings or session state."""
+    from ghmpc.control.nmpc.settings import MPCSettings
+
+    try:
+        return MPCSettings(horizon=int(s.horizon), dt=float(s.dt),
+                           horizon_hours=float(s.horizon_hours)).describe_grid()
+    except GhmpcError as exc:  # the control layer's check names the bad value
+        return plain(message(exc))
+
+
 def _have_compiler() -> bool:
     from ghmpc.ocp.codegen import find_compiler
 
@@ -438,7 +451,7 @@ def _have_compiler() -> bool:
 PREVIEW_IGNORES = ("controller", "horizon", "co2_cost", "solver", "transcription", "jit",
                    "seed_weight", "lettuce_price", "social_cost_co2", "co2_max", "t_air_min",
                    "t_air_max", "rh_max", "limit_cost", *(f"price_{k}" for k in LIMIT_KEYS),
-                   "forecast", "forecast_seed", "co2_dosing_stop", "co2_vent_max")
+                   "forecast", "forecast_seed", "co2_dosing_stop", "co2_vent_max", "horizon_hours")
 #: Finished runs whose figures and tables the server process keeps, over all sessions.
 RUN_VIEWS = 16
 
@@ -885,7 +898,12 @@ def layer_control() -> RunSettings | None:
     c2.number_input(label_of("dt"), key="dt", step=30.0, format="%.0f", **bounds_of("dt"))
     c2.number_input(label_of("horizon"), key="horizon", step=1, disabled=no_solver,
                     **bounds_of("horizon"))
-    c2.caption(f"Horizon = {int(ss.horizon) * float(ss.dt) / 3600:.2f} h of look-ahead.")
+    c2.number_input(label_of("horizon_hours"), key="horizon_hours", step=6.0, format="%.0f",
+                    disabled=no_solver, **bounds_of("horizon_hours"),
+                    help="0: the horizon is its steps alone. More: after them, hourly "
+                         "intervals up to this many hours, so that the plan sees the day's "
+                         "sun and prices (each step costs more).")
+    c2.caption(f"Look-ahead: {horizon_grid(ss)}.")
     c3.toggle(label_of("co2_cost"), key="co2_cost", disabled=no_solver)
     c3.selectbox(label_of("economics"), tuple(PRESETS), key="economics",
                  format_func=preset_label, on_change=preset_chosen,
@@ -933,7 +951,7 @@ def layer_control() -> RunSettings | None:
         return None
     steps_txt = f"{s.n_steps} steps of {s.dt:g} s"
     if registry.has_solver(s.controller):
-        steps_txt += f", one optimisation of {s.horizon} steps each"
+        steps_txt += f", one optimisation over {horizon_grid(s)} each"
     st.caption(f"The run: {s.days:g} days from {s.start}, {steps_txt}.")
     return s
 

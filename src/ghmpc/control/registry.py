@@ -162,7 +162,8 @@ def _mpc_settings(scenario: Any, model: Any = None) -> MPCSettings:
     increment = model is not None and model.variant.increment_objective
     objective: Literal["increment", "faithful"] = "increment" if increment else "faithful"
     return build_settings(MPCSettings, c.controller_options, "controller_options",
-                          horizon=c.horizon, dt=scenario.dt, solver=c.solver,
+                          horizon=c.horizon, horizon_hours=c.horizon_hours, dt=scenario.dt,
+                          solver=c.solver,
                           transcription=c.transcription, objective=objective, jit=c.jit)
 
 
@@ -206,14 +207,18 @@ NO_CONTROL = "none"
 #: league column runs once, on the actual weather, and scales every column's gain.
 BOUND = "bound"
 
+#: The horizon of the ``nempc-day`` league column (docs/control.md, "A day-ahead horizon"). [h]
+DAY_AHEAD_HOURS = 24.0
+
 # prior step times measured on 2 cores (docs/app.md, docs/deploy.md)
 register(ControllerInfo(NO_CONTROL, "everything off", _no_control, prior_step_s=0.002))
 register(ControllerInfo("rule", "grower's rules", _rule_based, RuleSettings, prior_step_s=0.004))
 register(ControllerInfo("nempc", "economic MPC", _economic_mpc, MPCSettings, has_solver=True,
                         prior_step_s=0.1, compiled=_mpc_compiled,
-                        scenario_settings=("horizon", "dt", "solver", "transcription",
-                                           "objective", "jit"),
-                        variants={"money": {"co2_cost": False}}))
+                        scenario_settings=("horizon", "horizon_hours", "dt", "solver",
+                                           "transcription", "objective", "jit"),
+                        variants={"money": {"co2_cost": False},
+                                  "day": {"horizon_hours": DAY_AHEAD_HOURS}}))
 # the clairvoyant bound: one whole-period solve with the plant's own series (docs/control.md);
 # its "step" is that solve over the steps: 0.1 s a step for 1 day (benchmarks/results/bound.json),
 # more for longer periods, whose solves take more iterations

@@ -58,15 +58,21 @@ class RK4Shooting:
     def __init__(self, rhs: Rhs, dt: float, dims: Dims, step: Step, substeps: int = 1) -> None:
         self._map = rk4_map(rhs, dt, substeps, (1.0,), dims, step)
 
-    def stage(self, xk: ca.SX, vk: ca.SX, dk: ca.SX, wc: ca.SX, x_next: ca.SX
-              ) -> tuple[ca.SX | None, list[ca.SX], ca.SX]:
-        """The gap ``x_next - RK4(xk, vk, dk)``, no other rows, and the RK4 end point."""
+    def stage(self, xk: ca.SX, vk: ca.SX, dk: ca.SX, wc: ca.SX, x_next: ca.SX,
+              scale: ca.SX | float = 1.0) -> tuple[ca.SX | None, list[ca.SX], ca.SX]:
+        """The gap ``x_next - RK4(xk, vk, dk)``, no other rows, and the RK4 end point
+        (``scale``, the interval's length in units of ``dt``, must be 1: fixed RK4 steps
+        sized for ``dt`` are not stable over longer intervals)."""
+        if not isinstance(scale, float | int) or scale != 1:
+            raise ValueError("multiple shooting has intervals of dt only")
         x_end = self._map(xk, vk, dk)
         return x_next - x_end, [], x_end
 
-    def first_guess(self, x: np.ndarray, v: np.ndarray, d: np.ndarray
+    def first_guess(self, x: np.ndarray, v: np.ndarray, d: np.ndarray, steps: int = 1
                     ) -> tuple[np.ndarray, np.ndarray]:
         """Extra variables (none) and the interval-end state from ``x`` with ``v`` held."""
+        if steps != 1:
+            raise ValueError("multiple shooting has intervals of dt only")
         return np.zeros(0), np.array(self._map(x, v, d)).ravel()
 
     def step(self, z: np.ndarray, v: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -89,13 +95,23 @@ class RadauCollocation:
     def __init__(self, rhs: Rhs, dt: float, dims: Dims, step: Step, substeps: int = 1,
                  end_is_state: bool = True) -> None:
         self._rhs, self._dt, self._dims = rhs, dt, dims
+        self._step, self._substeps = step, substeps
         self.end_is_state = end_is_state
         self.n_coll = (2 if end_is_state else 3) * dims.nx
-        #: RK4 from the interval start to each collocation point: the first guesses
-        self._guess = rk4_map(rhs, dt, substeps, RADAU3, dims, step)
+        #: RK4 from the interval start to each collocation point: the first guesses, by the
+        #: interval's length in steps of ``dt``
+        self._guesses = {1: rk4_map(rhs, dt, substeps, RADAU3, dims, step)}
+        self._guess = self._guesses[1]
         self._newton: ca.Function | None = None
 
-    def _equations(self, xk: ca.SX, vk: ca.SX, dk: ca.SX, zc: ca.SX) -> list[ca.SX]:
+    def _guess_map(self, steps: int) -> ca.Function:
+        if steps not in self._guesses:  # RK4's own step stays dt's (a stable one)
+            self._guesses[steps] = rk4_map(self._rhs, steps * self._dt, steps * self._substeps,
+                                           RADAU3, self._dims, self._step)
+        return self._guesses[steps]
+
+    def _equations(self, xk: ca.SX, vk: ca.SX, dk: ca.SX, zc: ca.SX,
+                   scale: ca.SX | float = 1.0) -> list[ca.SX]:
         taus = (0.0,) + RADAU3  # Lagrange basis on (0, t1, t2, 1)
         pts = [xk] + [zc[:, j] for j in range(3)]
         rows = []
@@ -103,23 +119,30 @@ class RadauCollocation:
             deriv: ca.SX = ca.SX(0)
             for r in range(4):
                 deriv = deriv + lagrange_derivative(taus, r, taus[j]) * pts[r]
-            rows.append(deriv - self._dt * self._rhs(pts[j], vk, dk))
+            if isinstance(scale, float | int) and scale == 1:
+                rows.append(deriv - self._dt * self._rhs(pts[j], vk, dk))
+            else:  # divided by the length, the rows of a long interval weigh as a short one's
+                rows.append(deriv / scale - self._dt * self._rhs(pts[j], vk, dk))
         return rows
 
-    def stage(self, xk: ca.SX, vk: ca.SX, dk: ca.SX, wc: ca.SX, x_next: ca.SX
-              ) -> tuple[ca.SX | None, list[ca.SX], ca.SX]:
+    def stage(self, xk: ca.SX, vk: ca.SX, dk: ca.SX, wc: ca.SX, x_next: ca.SX,
+              scale: ca.SX | float = 1.0) -> tuple[ca.SX | None, list[ca.SX], ca.SX]:
         """The gap (None when the last point is ``x_next``), the collocation equations and
-        the last point."""
+        the last point, over an interval of ``scale`` times ``dt`` (a symbol: one stage
+        function for intervals of any length; Radau IIA is stiffly accurate, so a long
+        element damps the fast modes it does not resolve)."""
         nx = self._dims.nx
         if self.end_is_state:
             zc = ca.horzcat(ca.reshape(wc, nx, 2), x_next)
-            return None, self._equations(xk, vk, dk, zc), x_next
+            return None, self._equations(xk, vk, dk, zc, scale), x_next
         zc = ca.reshape(wc, nx, 3)
-        return x_next - zc[:, 2], self._equations(xk, vk, dk, zc), zc[:, 2]
+        return x_next - zc[:, 2], self._equations(xk, vk, dk, zc, scale), zc[:, 2]
 
-    def first_guess(self, x: np.ndarray, v: np.ndarray, d: np.ndarray
+    def first_guess(self, x: np.ndarray, v: np.ndarray, d: np.ndarray, steps: int = 1
                     ) -> tuple[np.ndarray, np.ndarray]:
-        pts = np.array(self._guess(x, v, d))
+        """The collocation states and the interval-end state by RK4 from ``x`` with ``v``
+        held, over ``steps`` intervals of ``dt``."""
+        pts = np.array(self._guess_map(steps)(x, v, d))
         extra = pts[:, :2] if self.end_is_state else pts
         return extra.ravel(order="F"), pts[:, -1].copy()
 

@@ -75,7 +75,7 @@ def scenario_weather(s: Scenario, model: GreenhouseModel, n_points: int | None =
                      dt: float | None = None) -> WeatherInput:
     """The actual weather of a scenario (before the calm-wind floor): ``n_points`` grid
     intervals of ``dt`` [s] (default: the run's steps plus the horizon)."""
-    n = s.n_steps + s.control.horizon + 1 if n_points is None else n_points
+    n = s.n_steps + s.lookahead_steps + 1 if n_points is None else n_points
     start, note = s.run_start()
     return _noted(prepare_weather(model, start, n, s.dt if dt is None else dt,
                                   **weather_source(s)), note)
@@ -168,7 +168,7 @@ def prepare_scenario(s: Scenario, *, phase: PhaseFn | None = None) -> ScenarioIn
     model = build_model(s)
     say("weather")
     d, floor = s.data, s.wind_floor
-    (start, note), n_points = s.run_start(), s.n_steps + s.control.horizon + 1
+    (start, note), n_points = s.run_start(), s.n_steps + s.lookahead_steps + 1
     fc_weather = None
     if d.forecast == "historical":
         weather, fc_weather = historical_weather(model, start, n_points, s.dt,

@@ -90,7 +90,8 @@ def _write_outputs(run: ScenarioRun, out: Path, plot: bool) -> None:
         "",
         f"* command: `ghmpc run --scenario {out / 'scenario.json'}`",
         f"* ghmpc {__version__}, Python {platform.python_version()}",
-        f"* {flat['days']:g} days from {start_text} at {s.dt:g} s ({s.n_steps} steps), horizon {flat['horizon']}",
+        f"* {flat['days']:g} days from {start_text} at {s.dt:g} s ({s.n_steps} steps), horizon "
+        + k.get("meta", {}).get("mpc_horizon", str(flat["horizon"])),
         f"* site: {run.weather.location.name} ({run.weather.location.latitude:g}, "
         f"{run.weather.location.longitude:g}), time zone {run.weather.location.timezone} "
         f"(times here are UTC, the plot's local); variant "

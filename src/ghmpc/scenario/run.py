@@ -76,6 +76,9 @@ def run_scenario(
                     "mpc_derivatives": getattr(controller, "derivatives", None)}
     # the forecast the controller saw, against the weather the plant lived (docs/forecasts.md)
     seen = int(getattr(controller, "horizon", 0))
+    describe = getattr(controller, "describe_horizon", None)
+    if describe is not None:  # the MPC's grid: N x dt, and a day-ahead horizon's coarse part
+        kpis["meta"]["mpc_horizon"] = describe()
     kpis["forecast"] = {**inputs.forecaster.describe(), "horizon_steps": seen,
                         **forecast_error(inputs.forecaster, n, seen).to_dict()}
     run = ScenarioRun(s, model, weather, result, kpis, inputs.sources, build_s)

@@ -270,6 +270,10 @@ class ControlSpec:
     controller: str = setting(registry.DEFAULT_CONTROLLER, "the controller",
                               choices=registry.labels, label="Controller")
     horizon: int = setting(30, "MPC horizon", unit="steps", low=1, label="Horizon")
+    horizon_hours: float = setting(
+        0.0, "day-ahead MPC horizon: after the horizon's steps, hourly intervals up to this "
+        "many hours (docs/control.md, \"A day-ahead horizon\"); 0: none", unit="h", low=0,
+        high=168, label="Day-ahead horizon")
     solver: str = setting("hpipm", "NLP solver of the MPC (docs/control.md)",
                           choices=SOLVER_CHOICES, label="Solver")
     transcription: str = setting("collocation", "transcription of the MPC's NLP",
@@ -333,12 +337,13 @@ FLAT: dict[str, tuple[str, str]] = {
     "controller_options": ("control", "controller_options"),
     "economics": ("economics", "preset"), "heat_source": ("plant", "heat_source"),
     "co2_dosing_stop": ("limits", "co2_dosing_stop"), "co2_vent_max": ("limits", "co2_vent_max"),
+    "horizon_hours": ("control", "horizon_hours"),
 }
 #: Flat keys a ``scenario.json`` holds only when they differ from their default (settings
 #: added after the file format was fixed, so that older files keep their sweep ids).
 LATE_KEYS: tuple[str, ...] = ("cpu_power", "default_price", "weather_dataset",
                              "controller_options", "heat_source", "co2_dosing_stop",
-                             "co2_vent_max")
+                             "co2_vent_max", "horizon_hours")
 #: The keys every ``scenario.json`` written before the economics presets holds; such a file,
 #: without ``economics``, was scored with :data:`~ghmpc.control.presets.LEGACY_PRESET`'s
 #: prices, and loads with them (``economics`` is always written now).
@@ -426,6 +431,7 @@ class Scenario:
             raise ParameterError("weather_dataset", d.weather_dataset, "auto with a place",
                                  "a built-in weather has its own site: drop one of --place "
                                  "and --weather-dataset")
+        _ = self.lookahead_steps  # a day-ahead horizon the grid does not allow is refused now
         self.run_start()  # a named weather the run does not fit into is refused now
         if d.weather_file is not None and p.latitude is None and p.place is None:
             raise ParameterError("weather_file", d.weather_file, "a file with its site given",
@@ -443,6 +449,20 @@ class Scenario:
     def dt(self) -> float:
         return float(self.period.dt)
 
+    @property
+    def lookahead_steps(self) -> int:
+        """Steps of ``dt`` the controller's forecast reaches past now (its rows are one
+        more): the MPC's horizon, or a day-ahead horizon's span
+        (:attr:`~ghmpc.control.nmpc.settings.MPCSettings.span_steps`)."""
+        c = self.control
+        if not c.horizon_hours:
+            return int(c.horizon)
+        from ghmpc.control.nmpc.settings import MPCSettings
+
+        coarse = c.controller_options.get("coarse_dt", MPCSettings.coarse_dt)
+        return MPCSettings(horizon=c.horizon, dt=self.dt, horizon_hours=c.horizon_hours,
+                           coarse_dt=coarse, transcription=c.transcription).span_steps  # type: ignore[arg-type]
+
     def run_start(self) -> tuple[pd.Timestamp, str | None]:
         """The run's first stamp (UTC) and, when it is not ``start``, the note that says why.
 
@@ -453,7 +473,7 @@ class Scenario:
         start = parse_start(self.period.start)
         if self.data.weather_dataset != "bleiswijk":
             return start, None
-        span = pd.Timedelta(seconds=self.dt * (self.n_steps + self.control.horizon + 1))
+        span = pd.Timedelta(seconds=self.dt * (self.n_steps + self.lookahead_steps + 1))
         if in_bleiswijk_window(start, start + span):
             return start, None
         first, last = BLEISWIJK_WINDOW

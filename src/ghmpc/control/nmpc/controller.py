@@ -56,7 +56,8 @@ class EconomicMPC:
         for j in range(self.model.n_u):
             check_range(f"u_min[{j}]", self.u_min[j], 0, 100, unit="%")
             check_range(f"u_max[{j}]", self.u_max[j], self.u_min[j], 100, unit="%")
-        self.horizon = self.settings.horizon
+        #: the steps of dt the horizon covers (its forecast is one row more)
+        self.horizon = self.settings.span_steps
         t0 = time.perf_counter()
         self.ocp: EconomicOCP = economic_ocp(self.model, self.settings, self.economics,
                                              self.limits, self.u_min, self.u_max,
@@ -111,6 +112,16 @@ class EconomicMPC:
         return np.vstack([SCALING.to_physical(self._warm["x"][lay.z(k)][:N_X])
                           for k in range(lay.n + 1)])
 
+    @property
+    def _shifted_stages(self) -> int | None:
+        """The stages a warm start shifts by one: all (None), or a day-ahead horizon's fine
+        ones, whose coarse stages, a step later, are nearly where they were."""
+        return self.settings.horizon if self.ocp.multirate else None
+
+    def describe_horizon(self) -> str:
+        """The horizon's grid in words (:meth:`MPCSettings.describe_grid`), for reports."""
+        return self.settings.describe_grid()
+
     # ------------------------------------------------------------------ controller protocol
     def reset(self, x0: np.ndarray, u_prev: np.ndarray) -> None:
         """Forget the warm start; the next solve starts from ``x0`` held and ``u_prev``."""
@@ -120,14 +131,16 @@ class EconomicMPC:
 
     def decide(self, k: int, x: np.ndarray, forecast: Forecast) -> Decision:
         """Solve the OCP from state ``x`` with the forecast for the next N intervals."""
-        ocp, n = self.ocp, self.horizon
+        ocp, span = self.ocp, self.horizon
         D = np.asarray(forecast.disturbances, float)
-        if D.shape[0] < n + 1:
-            raise ParameterError("forecast length", D.shape[0], f"at least N + 1 = {n + 1} rows")
+        if D.shape[0] < span + 1:
+            raise ParameterError("forecast length", D.shape[0],
+                                 f"at least the horizon's steps + 1 = {span + 1} rows")
         z0 = ocp.state_variable(SCALING.to_scaled(x), self._u_prev / 100.0)
-        signals = ocp.params.signals
-        S = signals.pack({name: forecast.signal(name) for name in signals.names}, n)
-        p = ocp.params.pack(z0, D[: n + 1].T, S, self._u_prev / 100.0)
+        signals = ocp.ledger.stage_params
+        S = signals.pack({name: forecast.signal(name) for name in signals.names}, span)
+        D, S = ocp.stage_data(D[: span + 1], S)
+        p = ocp.params.pack(z0, D.T, S, self._u_prev / 100.0)
         if not np.all(np.isfinite(p)):
             return self._fallback(k, "NaN in forecast or state", 0.0, 0.0, 0)
         lay = ocp.layout
@@ -139,13 +152,13 @@ class EconomicMPC:
         if self._warm is None:
             args["x0"] = ocp.initial_guess(z0, D, self._u_prev)
         else:
-            step = lay.nz + lay.nw_stage
-            w0 = _shift(self._warm["x"], step)
+            step, fine = lay.nz + lay.nw_stage, self._shifted_stages
+            w0 = _shift(self._warm["x"], step, fine)
             w0[lay.z(0)] = z0
             args["x0"] = w0
             if self.settings.solver != "ipopt":
-                args["lam_x0"] = _shift(self._warm["lam_x"], step)
-                args["lam_g0"] = _shift(self._warm["lam_g"], ocp.ng_stage)
+                args["lam_x0"] = _shift(self._warm["lam_x"], step, fine)
+                args["lam_g0"] = _shift(self._warm["lam_g"], ocp.ng_stage, fine)
         t_wall, t_cpu = time.perf_counter(), time.process_time()
         out = self.ladder.solve(args, self._warm is not None,
                                 lambda: ocp.initial_guess(z0, D, self._u_prev))
@@ -164,7 +177,7 @@ class EconomicMPC:
         converged = out.ok and out.status.startswith("Solve_Succeeded")
         info = {"objective": float(sol["f"]), **self.ladder.kkt_residuals(),
                 **ocp.shadow_prices(np.array(sol["lam_g"]).ravel(), wopt, D[0],
-                                    self.model.geometry.volume),
+                                    self.model.geometry.volume, S[:, 0]),
                 **ocp.first_interval_terms(wopt, D[0], S[:, 0])}
         return Decision(u=u, status=out.status, converged=converged, solve_time_s=wall,
                         cpu_time_s=cpu, iterations=out.iterations, info=info)
@@ -178,8 +191,8 @@ class EconomicMPC:
         if self._warm is not None:
             plan = self._warm["x"]
             u = np.clip(plan[lay.w(1)][:self.model.n_u] * 100.0, self.u_min, self.u_max)
-            step = lay.nz + lay.nw_stage
-            self._warm = {key: _shift(val, step if key != "lam_g" else self.ocp.ng_stage)
+            step, fine = lay.nz + lay.nw_stage, self._shifted_stages
+            self._warm = {key: _shift(val, step if key != "lam_g" else self.ocp.ng_stage, fine)
                           for key, val in self._warm.items()}
         else:  # hold the last input, within the bounds (a u0 outside them made every later
             # step infeasible under a rate limit)
@@ -214,11 +227,15 @@ class EconomicMPC:
             self._warm = None
 
 
-def _shift(vec: np.ndarray, block: int) -> np.ndarray:
-    """A stage-wise vector shifted by one stage of ``block`` entries; the last stage is
-    repeated."""
+def _shift(vec: np.ndarray, block: int, stages: int | None = None) -> np.ndarray:
+    """A stage-wise vector shifted by one stage of ``block`` entries, the last stage
+    repeated; with ``stages``, only the first that many stages are shifted (the last of
+    them repeated) and the others kept."""
     out = vec.copy()
-    out[: -block] = vec[block:]
+    if stages is None:
+        out[: -block] = vec[block:]
+    else:
+        out[: (stages - 1) * block] = vec[block: stages * block]
     return out
 
 

@@ -19,6 +19,11 @@ The problem over ``N`` intervals of ``dt``:
   and its stage signals, plus small move and slack penalties for numerics. ``faithful``
   reproduces the reference's objective: biomass *level* reward at the start of each interval,
   no terminal term, move penalty ``1/(1000 dt)``.
+* **A day-ahead horizon** (``horizon_hours``): after the first N intervals of ``dt``, intervals
+  of ``coarse_dt`` (:attr:`MPCSettings.grid`). Each interval's length is one more stage signal
+  (``interval``, in steps of ``dt``), so one stage function serves every interval: the
+  collocation and the ledger's energy, emissions and limit cost scale with it; a coarse
+  interval sees the mean of the forecast's rows it covers.
 * **Decision variables are staged** ``[x_0, u_0, s_0, (collocation_0), x_1, ..., x_N]`` and the
   constraints stage by stage (:class:`~ghmpc.ocp.nlp.Layout`), for structure-exploiting
   solvers.
@@ -41,6 +46,7 @@ from ghmpc.model.climate import T_K
 from ghmpc.model.integrators import rk4_step
 from ghmpc.model.model import IX, N_D, N_X, GreenhouseModel
 from ghmpc.ocp.nlp import HorizonNLP, HorizonParams, Layout
+from ghmpc.ocp.signals import Signal, StageParams
 from ghmpc.ocp.transcription import Dims, RadauCollocation, Rhs, RK4Shooting, make_transcription
 
 
@@ -66,8 +72,8 @@ class EconomicOCP:
     stage_terms: ca.Function
     #: value of the growth left at the horizon end [EUR] of the scaled state, or None
     terminal_value: ca.Function | None
-    #: ``(d dynamics rows / d z_next)^T lam``: the multiplier of an additive perturbation of
-    #: the interval-end state, from the dynamics rows only
+    #: ``(d dynamics rows / d z_next)^T lam`` of ``(z, w, z_next, d, p, lam)``: the multiplier
+    #: of an additive perturbation of the interval-end state, from the dynamics rows only
     end_multiplier: ca.Function
     #: the NLP as one mapped MX expression (``x``, ``p``, ``f``, ``g``)
     nlp: dict[str, ca.MX]
@@ -83,6 +89,31 @@ class EconomicOCP:
     ubw: np.ndarray
     #: actuators sized to zero: held at 0
     inactive: np.ndarray
+    #: each interval's length in steps of ``dt`` (:attr:`MPCSettings.grid`)
+    grid: tuple[int, ...] = ()
+
+    @property
+    def multirate(self) -> bool:
+        return any(g != 1 for g in self.grid)
+
+    def stage_data(self, D: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The stages' disturbances (N + 1, nd) and signals (n_s, N) from a forecast's
+        rows at every step of ``dt``: ``D`` (span + 1, nd) and the ledger's signals ``S``
+        (n_ledger, span). A coarse interval takes the mean of the rows it covers (the
+        energy an hour's sun brings, the price an hour's kWh pays); a day-ahead stage's
+        signals end with its length."""
+        if not self.multirate:
+            return D, S
+        grid = np.asarray(self.grid)
+        starts = np.r_[0, np.cumsum(grid)]
+        Ds = np.empty((grid.size + 1, D.shape[1]))
+        Ss = np.empty((S.shape[0] + 1, grid.size))
+        for k, (a, b) in enumerate(zip(starts[:-1], starts[1:], strict=True)):
+            Ds[k] = D[a] if b - a == 1 else D[a:b].mean(axis=0)
+            Ss[:-1, k] = S[:, a] if b - a == 1 else S[:, a:b].mean(axis=1)
+        Ds[-1] = D[starts[-1]]
+        Ss[-1] = grid
+        return Ds, Ss
 
     @property
     def params(self) -> HorizonParams:
@@ -119,7 +150,8 @@ class EconomicOCP:
                 if states is not None:
                     x = np.asarray(states[k], float)
                     w[lay.z(k)][:N_X] = x
-                coll, x = self.transcription.first_guess(x, v, D[k])
+                coll, x = (self.transcription.first_guess(x, v, D[k], self.grid[k])
+                           if self.multirate else self.transcription.first_guess(x, v, D[k]))
                 if lay.n_coll:
                     wk[lay.collocation] = coll
                 w[lay.w(k)] = wk
@@ -142,12 +174,13 @@ class EconomicOCP:
         out["plan_profit_eur"] = sum(out.values())
         return out
 
-    def shadow_prices(self, lam_g: np.ndarray, w: np.ndarray, d0: np.ndarray, volume: float
-                      ) -> dict[str, float]:
+    def shadow_prices(self, lam_g: np.ndarray, w: np.ndarray, d0: np.ndarray, volume: float,
+                      s0: np.ndarray) -> dict[str, float]:
         """Multipliers of the first interval of plan ``w``, in money per physical unit.
 
         ``lam_<limit>`` [EUR per ppm, K, K, %RH per step]: what relaxing that soft limit by one
-        unit at the end of the first interval would save (0 when the limit is not binding).
+        unit at the end of the first interval would save (0 when the limit is not binding);
+        ``s0`` the first stage's signals.
         ``shadow_t_air`` [EUR/K] and ``shadow_co2`` [EUR per kg of CO2 in the greenhouse of
         ``volume`` m³]: the multipliers of the dynamics for air temperature and CO2 at the end
         of the first interval, i.e. how much one more kelvin (kilogram) there would lower the
@@ -164,7 +197,7 @@ class EconomicOCP:
         # which is lam of the gap z_1 - x_end for shooting; one unit more of z_1 lowers the
         # plan's cost by it (casadi's sign convention: grad f + J^T lam = 0)
         lam_end = np.array(self.end_multiplier(w[lay.z(0)], w[lay.w(0)], w[lay.z(1)],
-                                               d0, lam_g[:first_limit])).ravel()
+                                               d0, s0, lam_g[:first_limit])).ravel()
         out["shadow_t_air"] = SCALING.per_physical_unit(IX.t_air, lam_end[IX.t_air])
         out["shadow_co2"] = SCALING.per_physical_unit(IX.c_co2, lam_end[IX.c_co2]) / volume
         return out
@@ -185,7 +218,8 @@ def economic_ocp(model: GreenhouseModel, settings: MPCSettings, economics: Econo
     the whole period, beyond the MPC's largest horizon)."""
     st, eco, m = settings, economics, model
     n_u = m.n_u  # one input per actuator the model installs
-    n = st.horizon if horizon is None else int(horizon)
+    n = st.n_intervals if horizon is None else int(horizon)
+    grid = st.grid if horizon is None else (1,) * n
     # fatrop's structure detection wants explicit gap rows and stage-local terms
     structured = st.solver == "fatrop"
     # RK4 (the shooting map, the collocation's first guess) sub-steps to the model's stable
@@ -207,7 +241,10 @@ def economic_ocp(model: GreenhouseModel, settings: MPCSettings, economics: Econo
     # reference's, docs/control.md) prices energy over the reference's 300 s step
     ledger = ledger_class(m, eco, limits, st.dt,
                           None if m.variant.actuator_dt_is_ts else REFERENCE_ACTUATOR_STEP_S)
-    signals = ledger.stage_params
+    multirate = any(g != 1 for g in grid)
+    # a day-ahead horizon's stages carry their length (in steps of dt) as the last signal
+    signals = (StageParams(ledger.stage_params.signals + (INTERVAL_SIGNAL,)) if multirate
+               else ledger.stage_params)
     r_move = (1.0 / (1000.0 * st.dt)) if faithful_obj else st.move_penalty
     slack_unit = ca.DM([SLACK_UNIT[k] for k in LIMIT_KEYS])
 
@@ -220,7 +257,13 @@ def economic_ocp(model: GreenhouseModel, settings: MPCSettings, economics: Econo
     xk, x_next = zk[:N_X], z_next[:N_X]
     vk = wk[:n_u]
     sk = wk[lay.slacks]
-    gap, dyn_rows, x_end = tr.stage(xk, vk, dk, wk[lay.collocation], x_next)
+    scale = sk_p[-1] if multirate else 1.0  # the interval's length in steps of dt
+    ledger_p = sk_p[:ledger.stage_params.size] if multirate else sk_p
+
+    def per_length(term: Any) -> Any:  # a term per interval of dt, over the interval's length
+        return scale * term if multirate else term
+
+    gap, dyn_rows, x_end = tr.stage(xk, vk, dk, wk[lay.collocation], x_next, scale)
     # gap rows first (fatrop's structure detection wants them at the head of each stage)
     head = ([gap] if gap is not None else []) + \
         ([z_next[N_X:] - vk] if prev_in_state else [])
@@ -235,7 +278,8 @@ def economic_ocp(model: GreenhouseModel, settings: MPCSettings, economics: Econo
     x_phys = SCALING.to_physical(xk)
     x_next_phys = SCALING.to_physical(x_end if structured else x_next)
     crop, energy, emissions, excess, _ = ledger.stage_function(x_phys, x_next_phys, 100 * vk,
-                                                               sk_p)
+                                                               ledger_p)
+    energy, emissions = per_length(energy), per_length(emissions)
     if n_s:  # soft limits at the interval end: slack >= excess, slack >= 0
         g.append(excess / slack_unit - sk)
         lbg += [-ca.inf] * n_s
@@ -256,16 +300,16 @@ def economic_ocp(model: GreenhouseModel, settings: MPCSettings, economics: Econo
         ubg += [lim] * n_u
         eq += [False] * n_u
     # profit of the interval, term by term from the ledger [EUR]
-    crop_term = ledger.crop_value(x_phys) if faithful_obj else crop  # level vs increment
+    crop_term = per_length(ledger.crop_value(x_phys)) if faithful_obj else crop  # level/increment
     profit = crop_term + ca.sum1(energy)
     if eco.co2_in_objective:
         profit = profit + ca.sum1(emissions)
-    limit_cost = ledger.limit_cost(slack_unit * sk) if n_s else ca.SX(0)
+    limit_cost = per_length(ledger.limit_cost(slack_unit * sk)) if n_s else ca.SX(0)
     profit = profit + limit_cost
     move_weight = r_move * 1e4  # EUR per (unit of v)^2 per step
     numerics = move_weight * ca.sumsqr(vk - zk[N_X:]) if prev_in_state else ca.SX(0)
     if n_s:
-        numerics = numerics + st.dt / 3600.0 * st.slack_quadratic * ca.sumsqr(sk)
+        numerics = numerics + per_length(st.dt / 3600.0 * st.slack_quadratic * ca.sumsqr(sk))
     stage = ca.Function("stage", [zk, wk, z_next, dk, sk_p],
                         [ca.vertcat(*g), -profit + numerics])
     stage_terms = ca.Function(
@@ -277,7 +321,7 @@ def economic_ocp(model: GreenhouseModel, settings: MPCSettings, economics: Econo
     # for shooting, the gap rows' own multiplier
     dynamics = ca.vertcat(*head, *dyn_rows)
     lam_s = ca.SX.sym("lam", int(dynamics.shape[0]))
-    end_multiplier = ca.Function("end_multiplier", [zk, wk, z_next, dk, lam_s],
+    end_multiplier = ca.Function("end_multiplier", [zk, wk, z_next, dk, sk_p, lam_s],
                                  [ca.jtimes(dynamics, z_next, lam_s, True)])
 
     # ---- the horizon (MX), stage-wise variable and constraint order
@@ -297,8 +341,11 @@ def economic_ocp(model: GreenhouseModel, settings: MPCSettings, economics: Econo
         terminal_value=terminal_value, end_multiplier=end_multiplier,
         nlp=hz.plain(stage, terminal), equality=eq * n, lbg=np.array(lbg * n),
         ubg=np.array(ubg * n), row_limits=n_eq, ng_stage=stage.size1_out(0), lbw=lbw, ubw=ubw,
-        inactive=inactive)
+        inactive=inactive, grid=tuple(grid))
 
+
+#: The stage signal of a day-ahead horizon's stages: the interval's length.
+INTERVAL_SIGNAL = Signal("interval", "steps of dt", "the interval's length")
 
 #: Width of the smooth step that stops CO2 dosing at ``co2_max``: dosing is allowed in full
 #: 50 ppm below the limit (99.3 %), half at the limit, 5 % at 30 ppm above it. [ppm]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from typing import Literal
@@ -48,9 +49,16 @@ class MPCSettings:
     Parameters
     ----------
     horizon
-        Number of intervals N. [-], 1..500
+        Number of intervals N of ``dt``. [-], 1..500
     dt
         Interval length (= sampling time). [s]
+    horizon_hours
+        A day-ahead horizon: after the N intervals of ``dt``, intervals of ``coarse_dt`` until
+        the horizon reaches this many hours (the last one may end past it); 0: none, the
+        horizon is the N intervals. Collocation only. [h], 0..168
+    coarse_dt
+        Length of the intervals beyond the first N of a day-ahead horizon, a whole multiple
+        of ``dt``. [s]
     substeps
         RK4 steps per interval (multiple shooting).
     transcription
@@ -88,6 +96,8 @@ class MPCSettings:
 
     horizon: int = 30
     dt: float = 120.0
+    horizon_hours: float = 0.0
+    coarse_dt: float = 3600.0
     substeps: int = 1
     transcription: Transcription = "collocation"
     solver: SolverName = "hpipm"
@@ -137,6 +147,17 @@ class MPCSettings:
         if not isinstance(self.horizon, int | np.integer) or not 1 <= self.horizon <= 500:
             raise ParameterError("horizon", self.horizon, "a whole number of steps in [1, 500]")
         check_range("dt", self.dt, 1, 3600, unit="s")
+        check_range("horizon_hours", self.horizon_hours, 0, 168, unit="h")
+        if self.horizon_hours:
+            check_range("coarse_dt", self.coarse_dt, self.dt, 86400, unit="s")
+            ratio = self.coarse_dt / self.dt
+            if abs(ratio - round(ratio)) > 1e-9:
+                raise ParameterError("coarse_dt", self.coarse_dt,
+                                     f"a whole multiple of dt = {self.dt:g} s")
+            if self.transcription != "collocation":
+                raise ParameterError("horizon_hours", self.horizon_hours, "0 with "
+                                     f"{self.transcription}", "a day-ahead horizon needs "
+                                     "collocation, whose intervals may be long")
         if not 1 <= int(self.substeps) <= 50:
             raise ParameterError("substeps", self.substeps, "a whole number in [1, 50]")
         if self.transcription not in ("multiple_shooting", "collocation"):
@@ -178,8 +199,43 @@ class MPCSettings:
         return find_compiler() is not None and (self.transcription == "collocation" or bool(env))
 
     @property
+    def grid(self) -> tuple[int, ...]:
+        """The length of each interval of the horizon, in steps of ``dt``: N ones, then (a
+        day-ahead horizon) ``coarse_dt / dt`` for each coarse interval."""
+        fine = (1,) * int(self.horizon)
+        rest = self.horizon_hours * 3600.0 - self.horizon * self.dt
+        if not self.horizon_hours or rest <= 1e-9:
+            return fine
+        steps = round(self.coarse_dt / self.dt)
+        return fine + (steps,) * math.ceil(rest / self.coarse_dt - 1e-9)
+
+    @property
+    def multirate(self) -> bool:
+        """Whether the horizon has intervals longer than ``dt``."""
+        return len(self.grid) > self.horizon
+
+    @property
+    def n_intervals(self) -> int:
+        """The horizon's intervals (stages of the OCP)."""
+        return len(self.grid)
+
+    @property
+    def span_steps(self) -> int:
+        """The steps of ``dt`` the horizon covers: the forecast it needs is one row more."""
+        return sum(self.grid)
+
+    def describe_grid(self) -> str:
+        """The horizon's grid in words, for reports: ``30 x 120 s + 23 x 3600 s (24.0 h)``."""
+        grid = self.grid
+        parts = [f"{self.horizon} x {self.dt:g} s"]
+        if self.multirate:
+            parts.append(f"{len(grid) - self.horizon} x {self.coarse_dt:g} s")
+        return f"{' + '.join(parts)} ({self.span_steps * self.dt / 3600:.1f} h)"
+
+    @property
     def tail_s(self) -> float:
-        return 0.5 * self.horizon * self.dt if self.terminal_tail_s is None else self.terminal_tail_s
+        span = self.span_steps * self.dt
+        return 0.5 * span if self.terminal_tail_s is None else self.terminal_tail_s
 
 
 __all__ = ["JIT_OFF", "JIT_ON", "MPCSettings", "SLACK_UNIT", "SUCCESS", "SolverName",
