@@ -1,5 +1,6 @@
-"""MPC benchmark (targets: N = 30, Ts = 120 s: median solve <= 10 ms, p99 <= 50 ms,
->= 99.5 % converged; N = 60 median <= 25 ms; 15 days in <= 2 min).
+"""MPC benchmark (targets, issue 32: N = 30, Ts = 120 s: median solve <= 5 ms, p99 <= 20 ms,
+>= 99.5 % converged, the first step <= 100 ms; N = 60 median <= 25 ms; the day-ahead horizon
+(30 x 120 s + 23 x 3600 s) median <= 20 ms and 15 days in <= 2 min).
 
 Runs the closed loop on the offline default for ``--steps`` steps per configuration and writes
 per-step solve statistics (wall and process CPU time: the CPU time is the fairer figure on a
@@ -13,7 +14,7 @@ the AVX2 build (``GHMPC_BLASFEO=generic``, in a child process): the A/B of docs/
 "BLASFEO".
 
 Run: .venv/bin/python benchmarks/bench_mpc.py [--steps 240]
-     [--configs fast30,ref30,fast60,ref60,fast30_generic]
+     [--configs fast30,ref30,fast60,ref60,fast_day,ref_day,fast30_generic]
 """
 
 from __future__ import annotations
@@ -45,6 +46,9 @@ CONFIGS = {
     # and fallback; collocation, compiled where a compiler is found)
     "fast30": dict(horizon=30),
     "fast60": dict(horizon=60),
+    # the day-ahead horizon (docs/control.md, "A day-ahead horizon"), fast path and IPOPT
+    "fast_day": dict(horizon=30, horizon_hours=24.0),
+    "ref_day": dict(horizon=30, horizon_hours=24.0, solver="ipopt"),
     # the IPOPT reference path (`--solver ipopt`)
     "ref30": dict(horizon=30, solver="ipopt"),
     "ref60": dict(horizon=60, solver="ipopt"),
@@ -76,12 +80,13 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
         return bench_child(name, steps)
     cfg = CONFIGS[name]
     model = GreenhouseModel()
-    n_h = int(cfg["horizon"])  # type: ignore[arg-type]
+    settings = MPCSettings(dt=dt, **cfg)  # type: ignore[arg-type]
+    n_h = settings.span_steps  # the forecast's steps (a day-ahead horizon's whole span)
     w = prepare_weather(model, DEFAULT_START, steps + n_h + 1, dt)
     D = w.matrix()
     x = initial_state(model, w, np.zeros(4), dt)
     t0 = time.perf_counter()
-    mpc = EconomicMPC(model, MPCSettings(dt=dt, **cfg))  # type: ignore[arg-type]
+    mpc = EconomicMPC(model, settings)
     build = time.perf_counter() - t0
     sim = PlantSimulator(model, dt, rtol=1e-7, atol=1e-7)
     mpc.reset(x, np.zeros(4))
@@ -113,6 +118,7 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
     per_step = run / steps
     return {
         "config": cfg,
+        "grid": settings.describe_grid(),
         "derivatives": mpc.derivatives,
         "blasfeo": blasfeo.status(),
         "load_average_1min_at_start": load_start,
@@ -139,7 +145,10 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
         "qp_ms_per_sqp_iteration": float(np.median(qp_ms)) if qp_ms else None,
         "hpipm_iterations_per_qp": float(np.median(qp_iters)) if qp_iters else None,
         "handovers": handovers,
-        # without the first step (the cold start: IPOPT from the rolled-out guess)
+        # the first step: the cold start (the SQP from the rolled-out guess, or IPOPT where
+        # that stops short), solvers built on first use included
+        "first_step_ms": 1e3 * float(solve_a[0]),
+        "first_step_status": status[0],
         "solve_ms_after_first_step": {
             "median": 1e3 * float(np.median(solve_a[1:])),
             "p99": 1e3 * float(np.percentile(solve_a[1:], 99)),
@@ -158,37 +167,43 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
     }
 
 
-TARGETS = {"N30_median_ms": 10, "N30_p99_ms": 50, "N30_converged": 0.995, "N60_median_ms": 25,
-           "15_days_min": 2}
+TARGETS = {"N30_median_ms": 5, "N30_p99_ms": 20, "N30_converged": 0.995,
+           "first_step_ms": 100, "N60_median_ms": 25, "day_median_ms": 20, "15_days_min": 2}
 
 
 def against_targets(runs: dict[str, dict]) -> dict[str, object]:
-    """Each N = 30 / 60 configuration of one invocation against the targets, with its ratio to
-    ``ref30`` measured in the same invocation (the IPOPT reference: median solve time; > 1 is
-    faster than the reference). Runs from other invocations saw another machine load, so they
-    are not compared."""
+    """Each N = 30 / 60 and day-ahead configuration of one invocation against the targets,
+    with its ratio to ``ref30`` measured in the same invocation (the IPOPT reference: median
+    solve time; > 1 is faster than the reference). Runs from other invocations saw another
+    machine load, so they are not compared."""
     ref = runs.get("ref30")
     out: dict[str, object] = {}
     for name, r in runs.items():
         n = int(r["config"].get("horizon", 30))
-        if n not in (30, 60):
+        day = bool(r["config"].get("horizon_hours"))
+        if n not in (30, 60) and not day:
             continue
         row: dict[str, object] = {"median_ms": r["solve_ms"]["median"],
                                   "cpu_median_ms": r.get("cpu_ms", {}).get("median"),
                                   "converged_share": r["converged_share"],
+                                  "first_step_ms": r.get("first_step_ms"),
                                   "projected_15_days_min": r["projected_15_days_min"],
                                   "load_average_at_end": r.get("load_average_1min_at_end")}
-        if n == 30:
+        row["converged_met"] = r["converged_share"] >= TARGETS["N30_converged"]
+        if day:
+            row["median_met"] = r["solve_ms"]["median"] <= TARGETS["day_median_ms"]
+        elif n == 30:
             row["median_met"] = r["solve_ms"]["median"] <= TARGETS["N30_median_ms"]
             p99 = r["solve_ms"].get("p99")
             row["p99_ms"] = p99
             row["p99_met"] = p99 is not None and p99 <= TARGETS["N30_p99_ms"]
-            # the first step builds the solvers (IPOPT's start and hand-over for the fast path)
+            # the first step builds the solvers it uses
             p99_later = r.get("solve_ms_after_first_step", {}).get("p99")
             row["p99_after_first_step_ms"] = p99_later
             row["p99_after_first_step_met"] = bool(p99_later is not None and
                                                    p99_later <= TARGETS["N30_p99_ms"])
-            row["converged_met"] = r["converged_share"] >= TARGETS["N30_converged"]
+            first = r.get("first_step_ms")
+            row["first_step_met"] = first is not None and first <= TARGETS["first_step_ms"]
             if ref is not None:
                 row["speed_ratio_vs_ref30"] = ref["solve_ms"]["median"] / r["solve_ms"]["median"]
         else:
@@ -205,7 +220,8 @@ def against_targets(runs: dict[str, dict]) -> dict[str, object]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=240)
-    ap.add_argument("--configs", default="fast30,ref30,fast60,ref60,fast30_generic")
+    ap.add_argument("--configs",
+                    default="fast30,ref30,fast60,ref60,fast_day,ref_day,fast30_generic")
     ap.add_argument("--one", help=argparse.SUPPRESS)  # one config, its JSON on stdout
     args = ap.parse_args()
     if args.one:

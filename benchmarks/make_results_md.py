@@ -134,11 +134,13 @@ def _solve_row(name: str, r: Json, runs: Json) -> list[str]:
     s, it = r.get("solve_ms") or {}, r.get("iterations") or {}
     after = r.get("solve_ms_after_first_step") or {}
     config = r.get("config") or {}
-    ref_median = get(runs, f"ref{config.get('horizon')}", "solve_ms", "median")
+    ref_name = "ref_day" if config.get("horizon_hours") else f"ref{config.get('horizon')}"
+    ref_median = get(runs, ref_name, "solve_ms", "median")
     ratio = ref_median / s["median"] if ref_median and s.get("median") else None
     took = None if config.get("solver") == "ipopt" else r.get("ipopt_fallbacks")
     return [f"`{name}`", " / ".join(fmt(s.get(k)) for k in ("median", "mean", "p99")),
-            fmt(after.get("p99")), f"{fmt(it.get('median'), 'g')} / {fmt(it.get('mean'), '.1f')}",
+            fmt(after.get("p99")), fmt(r.get("first_step_ms"), ".0f"),
+            f"{fmt(it.get('median'), 'g')} / {fmt(it.get('mean'), '.1f')}",
             pct(r.get("converged_share")),
             "–" if took is None else f"{took} of {r.get('steps')}",
             fmt(r.get("projected_15_days_min_first_step_once", r.get("projected_15_days_min"))),
@@ -149,8 +151,8 @@ def mpc_tables(d: Json) -> list[Table]:
     runs = d.get("runs", {})
     configs = list(get(d, "against_targets", "configs") or [])
     head = ["configuration", "median / mean / p99 solve [ms]", "p99 after the first step [ms]",
-            "iterations median / mean", "converged", "steps IPOPT took over",
-            "15 days, projected [min]", "IPOPT median / this (same N)"]
+            "first step [ms]", "iterations median / mean", "converged", "steps IPOPT took over",
+            "15 days, projected [min]", "IPOPT median / this (same horizon)"]
     out: list[Table] = [("The script's default configurations (one invocation)", head,
                          [_solve_row(n, runs[n], runs) for n in configs if n in runs])]
     others = [n for n in runs if n not in configs]
@@ -174,7 +176,16 @@ def mpc_tables(d: Json) -> list[Table]:
             ["N = 60 median", f"≤ {t.get('N60_median_ms')} ms", yes(get(met, "fast60", "median_met"))],
             ["15 days (first step once)", f"≤ {t.get('15_days_min')} min",
              yes(get(met, "fast30", "15_days_first_step_once_met"))]]
-    out.append(("Targets, the fast path (`fast30`, `fast60`)", ["target", "limit", "met"], rows))
+    if "first_step_ms" in t:
+        rows.insert(3, ["N = 30 first step", f"≤ {t.get('first_step_ms')} ms",
+                        yes(get(met, "fast30", "first_step_met"))])
+    if "day_median_ms" in t:
+        rows += [["day-ahead median", f"≤ {t.get('day_median_ms')} ms",
+                  yes(get(met, "fast_day", "median_met"))],
+                 ["day-ahead 15 days (first step once)", f"≤ {t.get('15_days_min')} min",
+                  yes(get(met, "fast_day", "15_days_first_step_once_met"))]]
+    out.append(("Targets, the fast path (`fast30`, `fast60`, `fast_day`)",
+                ["target", "limit", "met"], rows))
     return out
 
 

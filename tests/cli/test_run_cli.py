@@ -128,7 +128,7 @@ def test_faithful_no_control_runs_through_calm_wind(tmp_path):
 
 
 def test_run_defaults_to_the_fast_path_and_ipopt_stays_the_reference(tmp_path):
-    """`ghmpc run` solves with the structured SQP (IPOPT starts it) and records the solver in
+    """`ghmpc run` solves with the structured SQP (from the cold guess) and records the solver in
     scenario.json, so that `--scenario` replays it; `--solver ipopt` is the reference path."""
     out = tmp_path / "fast"
     res = runner.invoke(app, ["run", "--controller", "nempc", *SHORT, "--out", str(out)])
@@ -137,7 +137,7 @@ def test_run_defaults_to_the_fast_path_and_ipopt_stays_the_reference(tmp_path):
     assert scenario["solver"] == "hpipm" and scenario["transcription"] == "collocation"
     frame = pd.read_parquet(out / "trajectory.parquet")
     status = frame["solver_status"].iloc[:-1]
-    assert status.iloc[0].endswith("(IPOPT start)")
+    assert status.iloc[0] == "Solve_Succeeded (SQP start)"
     assert (status == "Solve_Succeeded").sum() >= len(status) // 2  # the SQP's own steps
     kpis = json.loads((out / "kpis.json").read_text())
     assert kpis["solver"]["converged_share"] >= 0.9
@@ -148,5 +148,5 @@ def test_run_defaults_to_the_fast_path_and_ipopt_stays_the_reference(tmp_path):
                               "--out", str(ref)])
     assert res.exit_code == 0, res.output
     ref_status = pd.read_parquet(ref / "trajectory.parquet")["solver_status"].iloc[:-1]
-    assert not ref_status.str.contains("IPOPT start").any()
+    assert not ref_status.str.contains("start").any()
     assert json.loads((ref / "scenario.json").read_text())["solver"] == "ipopt"

@@ -63,8 +63,8 @@ def test_sqp_plans_what_ipopt_plans(setting, transcription):
     for k in range(4):
         a, b = sqp.decide(k, x, _forecast(D, k)), ipopt.decide(k, x, _forecast(D, k))
         assert a.converged and b.status.startswith("Solve"), (a.status, b.status)
-        if k == 0:
-            assert a.status.endswith("(IPOPT start)")
+        if k == 0:  # the SQP from the cold guess, converged: no IPOPT start needed
+            assert a.status == "Solve_Succeeded (SQP start)"
         else:  # the structured SQP's own step: no IPOPT involved
             assert a.status == "Solve_Succeeded"
             assert a.info["kkt_primal"] <= 1e-6 and a.info["kkt_dual"] <= 1e-6
@@ -80,7 +80,8 @@ def test_sqp_plans_what_ipopt_plans(setting, transcription):
         np.testing.assert_allclose(sqp.planned_states(), ipopt.planned_states(), rtol=1e-5,
                                    atol=1e-4)
         x = sim.step(x, b.u, D[k])
-    assert sqp.counters.ipopt_starts == 1 and sqp.counters.ipopt_fallbacks == 0
+    assert sqp.counters.sqp_starts == 1 and sqp.counters.ipopt_starts == 0
+    assert sqp.counters.ipopt_fallbacks == 0
 
 
 def test_sqp_at_its_iteration_cap_hands_the_step_to_ipopt(setting):
@@ -419,10 +420,14 @@ def test_ipopt_instances_are_built_on_first_use_and_only_the_fallback_expanded(s
     model, D, x0 = setting
     mpc = _mpc(model, "hpipm")
     mpc.reset(x0, np.zeros(4))
-    x1 = _next_state(model, D, x0, mpc.decide(0, x0, _forecast(D, 0)))
+    # the SQP stops short of the tolerance: IPOPT starts the run, then takes the step over
+    mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)
+    first = mpc.decide(0, x0, _forecast(D, 0))
+    assert first.converged and first.status.endswith("(IPOPT start)"), first.status
+    assert (mpc.counters.ipopt_starts, mpc.counters.sqp_starts) == (1, 0)
+    x1 = _next_state(model, D, x0, first)
     assert mpc.ladder._ipopt_start is not None and mpc.ladder._ipopt_handover is None and mpc.ladder._ipopt is None
     assert mpc.ladder._ipopt_start.get_function("nlp_f").class_name() == "MXFunction"
-    mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)  # the SQP hands the step over
     real = mpc.ladder._solve
 
     def fail_warm(args, solver=None):

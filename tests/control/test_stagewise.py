@@ -354,7 +354,8 @@ def test_compiled_by_default_where_a_compiler_is_found(model, monkeypatch):
 
 def test_default_controller_compiles_and_solves(model, weather, monkeypatch):
     """The default (jit=None, a compiler on this machine): the fast path, compiled; its first
-    step is IPOPT's (the converged start), the next the structured SQP's own."""
+    step is IPOPT's (the SQP from the cold guess stops short of the tolerance on this one), the
+    next the structured SQP's own."""
     monkeypatch.delenv("GHMPC_JIT", raising=False)
     mpc = EconomicMPC(model, MPCSettings(horizon=5, dt=DT))
     assert mpc.derivatives.startswith("stage-wise SQP + HPIPM, compiled")

@@ -50,7 +50,9 @@ class Counters:
     fallbacks: int = 0
     #: cold retries after a failed warm-started solve
     retries: int = 0
-    #: the fast path's converged IPOPT starts, and its steps handed to IPOPT
+    #: the fast path's first steps solved by the SQP from the cold guess, those IPOPT
+    #: started, and its steps handed to IPOPT
+    sqp_starts: int = 0
     ipopt_starts: int = 0
     ipopt_fallbacks: int = 0
     #: nearly feasible iterates made feasible and applied
@@ -224,10 +226,19 @@ class SolveLadder:
         fast = self.settings.solver == "hpipm"
         self.applied_primal = None
         if fast and not warm:
-            # the structured SQP starts from a converged IPOPT solve (and its multipliers)
-            out = self._attempt(args, self._ipopt_solver("start"))
-            out.status = f"{out.status} (IPOPT start)"
-            c.ipopt_starts += 1
+            # the structured SQP from the cold guess converges in 4-5 iterations from most
+            # starts (docs/control.md, "The fast path"); where it does not, a converged IPOPT
+            # solve (and its multipliers) starts it
+            out = self._attempt(args, may_apply=False)
+            if out.ok:
+                out.status = f"{out.status} (SQP start)"
+                c.sqp_starts += 1
+            else:
+                tried = out.iterations
+                out = self._attempt(args, self._ipopt_solver("start"))
+                out.status = f"{out.status} (IPOPT start)"
+                out.iterations += tried
+                c.ipopt_starts += 1
         else:
             # the SQP's own iterate is never applied short of the tolerance: IPOPT takes over
             out = self._attempt(args, may_apply=not fast)
