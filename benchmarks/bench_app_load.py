@@ -20,34 +20,82 @@ interaction (the house length changed; the derived floor area redrawn), and HTTP
 Streamlit's health endpoint (``/_stcore/health``) and the page. The CPU seconds of the server
 process, of its worker processes and of the clients (the bench process with the light
 sessions, the browsers) are recorded apart. The server's peak memory is its own peak RSS
-(VmHWM) and the peak RSS of its worker processes (psutil). Writes
-``benchmarks/results/app_load.json``.
+(VmHWM) and the peak RSS of its worker processes (psutil). Each run's own wall and CPU
+seconds in its worker are recorded by a worker preload (``benchmarks/app_load_worker.py``).
+Writes ``benchmarks/results/app_load.json``.
+
+Beyond one machine (issue 34 item 4): ``--scheduler-workers N`` starts a ``dask scheduler``
+process and N ``dask worker`` processes (one thread each, each its own process group, at the
+nice value of the app's own workers, :data:`CLUSTER_NICE`), checks that every worker imports
+ghmpc from this checkout and sees the compile cache, and serves the app with
+``GHMPC_APP_SCHEDULER`` pointing at that scheduler: the same load then runs on workers in
+other processes, as on a cluster. Besides the all-done time it records each run's CPU seconds
+in its worker, the workers' total CPU, and a projection for a host with ``--project-cores``
+cores (:func:`project`: the measured runs list-scheduled on that many workers, each taking its
+CPU seconds measured here, plus the measured time from the first click to the first run's
+start and from the last run's end to its results drawn). The entry goes into
+``benchmarks/results/app_load_scheduler.json`` under the worker count, beside the other
+counts' entries. Everything the bench starts is stopped on exit, a Ctrl-C or SIGTERM included.
 
 Run: .venv/bin/python benchmarks/bench_app_load.py [--sessions 30] [--workers 2] [--browsers 3]
+     .venv/bin/python benchmarks/bench_app_load.py --sessions 30 --scheduler-workers 4
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
+import heapq
 import json
+import math
 import os
+import signal
 import statistics
+import subprocess
+import sys
 import tempfile
 import threading
 import time
 import urllib.request
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
+from app_load_worker import RUNS_DIR_ENV, probe
 from light_client import LightSession
 from machine import machine_info  # benchmarks/ is the script's folder
 
-from ghmpc.app.server import CHROMIUM, CHROMIUM_ARGS, serve_app
+from ghmpc.app.server import CHROMIUM, CHROMIUM_ARGS, free_port, serve_app
 
-OUT = Path(__file__).parent / "results" / "app_load.json"
+HERE = Path(__file__).resolve().parent
+OUT = HERE / "results" / "app_load.json"
+#: The file of the runs on a dask scheduler (``--scheduler-workers``), one entry a worker count.
+SCHEDULER_OUT = HERE / "results" / "app_load_scheduler.json"
 #: The nice value of the bench's clients (this process, its browsers): below the server.
 BROWSER_NICE = 10
+#: The nice value of the bench's dask scheduler and workers: that of the app's own workers
+#: (``GHMPC_APP_NICE``'s default), below the server.
+CLUSTER_NICE = 10
+#: The worker preload that times each run in its worker, and the workers' dask settings (the
+#: same as the app's local cluster's, docs/experiments.md "Workers").
+WORKER_PRELOAD = HERE / "app_load_worker.py"
+WORKER_DASK_CONFIG = HERE.parent / "examples" / "dask-workers.yaml"
+#: The app pool's dask keys start so (``ghmpc.app.pool.Pool._submit``).
+RUN_KEY_PREFIX = "ghmpc-app-"
+#: Cores of the host the projection is for (``--project-cores``).
+PROJECT_CORES = 16
+PROJECTION_HOW = (
+    "the runs measured here, in the order they started, list-scheduled on one worker per core "
+    "of the projected host (each run to the worker free first), each run taking the CPU "
+    "seconds it took in its worker here; plus the measured time from the first click to the "
+    "first run's start (submission, queue, dispatch) and from the last run's end to its "
+    "results drawn. Assumes a run on a core of its own takes about its CPU seconds (a run is "
+    "one thread, CPU-bound), cores as fast as this machine's (`machine.calibration`), and "
+    "the server's own CPU on spare capacity; the lead and tail were measured on this loaded "
+    "machine, so they overstate a quiet host's. `waves_x_median_s` is the cruder "
+    "ceil(runs / cores) x the median run CPU")
 TARGET = {"sessions": 30, "failed": 0, "interaction_s": 2.0, "all_done_s": 600.0}
 
 
@@ -66,13 +114,17 @@ def _summary(values: list[float]) -> dict[str, float | int | None]:
 
 class Monitor(threading.Thread):
     """Samples the server's and its workers' memory, the load average, and the queue on disk,
-    and probes the health endpoint and the page while runs are queued."""
+    and probes the health endpoint and the page while runs are queued. The workers are the
+    server's child processes, or those of ``worker_roots`` (the ``dask worker`` processes of
+    ``--scheduler-workers``, whose children run)."""
 
-    def __init__(self, url: str, pid: int, data_dir: Path, every: float = 1.0) -> None:
+    def __init__(self, url: str, pid: int, data_dir: Path, every: float = 1.0,
+                 worker_roots: list[int] | None = None) -> None:
         super().__init__(daemon=True)
         import psutil
 
         self.proc = psutil.Process(pid)
+        self.worker_roots = worker_roots
         self.url, self.data_dir, self.every = url, data_dir, every
         self.stop = threading.Event()
         self.server_peak_mb = 0.0
@@ -110,7 +162,8 @@ class Monitor(threading.Thread):
         while not self.stop.is_set():
             try:
                 server = self.proc.memory_info().rss / 2**20
-                kids = self.proc.children(recursive=True)
+                kids = _processes([(pid, "children") for pid in self.worker_roots]) \
+                    if self.worker_roots is not None else self.proc.children(recursive=True)
                 workers = 0.0
                 for kid in kids:
                     try:
@@ -248,22 +301,34 @@ async def _light(url: str, i: int, opened: list[int], start: asyncio.Event) -> d
         await session.close()
 
 
-def _cpu(pids: dict[str, list[int]]) -> dict[str, float]:
-    """CPU seconds (user + system) of each group of processes, and their children."""
+def _processes(roots: list[tuple[int, str]]) -> list[Any]:
+    """The live processes of ``(pid, which)`` pairs: ``which`` is "self" (the process) or
+    "children" (its descendants)."""
+    import psutil
+
+    out = []
+    for pid, which in roots:
+        try:
+            proc = psutil.Process(pid)
+            out += [proc] if which == "self" else proc.children(recursive=True)
+        except psutil.Error:
+            continue
+    return out
+
+
+def _cpu(groups: dict[str, list[tuple[int, str]]]) -> dict[str, float]:
+    """CPU seconds (user + system) of each group of processes (see :func:`_processes`)."""
     import psutil
 
     out: dict[str, float] = {}
-    for group, roots in pids.items():
+    for group, roots in groups.items():
         total = 0.0
-        for pid in roots:
+        for proc in _processes(roots):
             try:
-                proc = psutil.Process(pid)
-                procs = [proc] if group != "workers" else proc.children(recursive=True)
-                for p in procs:
-                    t = p.cpu_times()
-                    total += t.user + t.system
+                t = proc.cpu_times()
             except psutil.Error:
                 continue
+            total += t.user + t.system
         out[group] = total
     return out
 
@@ -371,6 +436,7 @@ async def drive(url: str, sessions: int, browsers: int, monitor: Monitor,
         "click_to_finished_s": [finished_at[sid] - by_sid[sid]["t_click"] for sid in finished_at],
         "completed": len(results) + len(light_ok), "failed": failed,
         "all_done_s": (max(drawn) - min(clicks)) if drawn and clicks else None,
+        "first_click": min(clicks, default=None), "last_drawn": max(drawn, default=None),
         "interaction_s": interactions, "served_interaction_s": served,
         "light_sessions": {"n": len(light_ok), "page_runs": sum(r["full_runs"] for r in light_ok),
                            "fragment_runs": sum(r["fragment_runs"] for r in light_ok)},
@@ -387,10 +453,198 @@ def _wall_times(data_dir: Path) -> list[float]:
     return out
 
 
+def _run_records(folder: Path) -> list[dict[str, Any]]:
+    """The app runs the worker preload timed (``benchmarks/app_load_worker.py``), in the
+    order they started."""
+    out = []
+    for path in folder.glob("*.json"):
+        try:
+            rec = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if str(rec.get("key", "")).startswith(RUN_KEY_PREFIX):
+            out.append(rec)
+    return sorted(out, key=lambda r: float(r["t_start"]))
+
+
+def project(runs: list[dict[str, Any]], cores: int, first_click: float | None,
+            last_drawn: float | None) -> dict[str, Any] | None:
+    """The all-done time of the same load on a host with ``cores`` cores, one worker each
+    (:data:`PROJECTION_HOW`): ``runs`` (records with ``t_start``, ``t_end`` [s since the
+    epoch] and ``cpu_s`` [s]) list-scheduled in their order on ``cores`` workers, plus the
+    measured lead (first click to first start) and tail (last end to last results drawn)."""
+    if not runs or cores < 1:
+        return None
+    ordered = sorted(runs, key=lambda r: float(r["t_start"]))
+    cpu = [float(r["cpu_s"]) for r in ordered]
+    free = [0.0] * cores
+    for c in cpu:  # each run to the worker free first; free stays a heap
+        heapq.heappush(free, heapq.heappop(free) + c)
+    makespan = max(free)
+    lead = max(0.0, float(ordered[0]["t_start"]) - first_click) if first_click else 0.0
+    end = max(float(r["t_end"]) for r in ordered)
+    tail = max(0.0, last_drawn - end) if last_drawn else 0.0
+    waves = math.ceil(len(cpu) / cores)
+    return {"cores": cores, "runs": len(cpu), "waves": waves,
+            "run_cpu_median_s": statistics.median(cpu), "runs_makespan_s": makespan,
+            "lead_s": lead, "tail_s": tail, "all_done_s": lead + makespan + tail,
+            "waves_x_median_s": waves * statistics.median(cpu), "how": PROJECTION_HOW}
+
+
+def cluster_commands(port: int, workers: int, scratch: Path,
+                     python: str = sys.executable) -> tuple[str, list[str], list[list[str]]]:
+    """The scheduler's address, the ``dask scheduler`` command on 127.0.0.1:``port`` and
+    ``workers`` ``dask worker`` commands (one thread each, a scratch folder each under
+    ``scratch``, the run clock preloaded), of ``python``'s environment."""
+    dask = [python, "-m", "dask"]
+    scheduler = [*dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                 "--no-dashboard"]
+    address = f"tcp://127.0.0.1:{port}"
+    worker_cmds = [[*dask, "worker", address, "--nthreads", "1", "--name", f"bench-worker-{i}",
+                    "--host", "127.0.0.1", "--no-dashboard",
+                    "--local-directory", str(scratch / f"worker-{i}"),
+                    "--preload", str(WORKER_PRELOAD)] for i in range(workers)]
+    return address, scheduler, worker_cmds
+
+
+def this_checkout_src() -> Path:
+    """The folder this process imports ghmpc from (the checkout's ``src``)."""
+    import ghmpc
+
+    return Path(ghmpc.__file__).resolve().parents[1]
+
+
+def cluster_env(base: Mapping[str, str], runs_dir: Path) -> dict[str, str]:
+    """The scheduler's and workers' environment: ``base`` with this checkout's ``src`` first
+    on ``PYTHONPATH``, the workers' dask settings of the app's local cluster, no retry of a
+    run whose worker died (as the local pool), and the run clock's folder."""
+    src = str(this_checkout_src())
+    rest = [p for p in base.get("PYTHONPATH", "").split(os.pathsep) if p and p != src]
+    return {**base, "PYTHONPATH": os.pathsep.join([src, *rest]),
+            "DASK_CONFIG": str(WORKER_DASK_CONFIG),
+            "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "0", RUNS_DIR_ENV: str(runs_dir)}
+
+
+def _at_least_nice(nice: int) -> None:
+    """In a child before it runs its program: a nice value of at least ``nice``."""
+    current = os.getpriority(os.PRIO_PROCESS, 0)
+    if current < nice:
+        os.setpriority(os.PRIO_PROCESS, 0, nice)
+
+
+def check_workers(found: Mapping[str, Mapping[str, Any]], expected_ghmpc: Path,
+                  expected_cache: Path, nice: int) -> list[str]:
+    """What is wrong with the workers' answers to :func:`app_load_worker.probe` (empty:
+    nothing)."""
+    problems = []
+    for address, f in sorted(found.items()):
+        if Path(f["ghmpc"]) != expected_ghmpc:
+            problems.append(f"{address} imports ghmpc from {f['ghmpc']}, not {expected_ghmpc}")
+        if Path(f["cache_dir"]) != expected_cache:
+            problems.append(f"{address} looks for the compile cache in {f['cache_dir']}, "
+                            f"not {expected_cache}")
+        if int(f["nice"]) < nice:
+            problems.append(f"{address} runs at nice {f['nice']}, not {nice}")
+        if not f["run_clock"]:
+            problems.append(f"{address} has no run clock (the preload {WORKER_PRELOAD})")
+    return problems
+
+
+@dataclass
+class Cluster:
+    address: str
+    scheduler_pid: int
+    worker_pids: list[int]
+    commands: list[list[str]]
+    workers: dict[str, dict[str, Any]]
+
+
+def _spawn(cmd: list[str], env: Mapping[str, str], log: IO[bytes],
+           nice: int) -> subprocess.Popen[bytes]:
+    # a process group of its own: a Ctrl-C in the terminal reaches the bench alone, which
+    # stops the group (the worker process a nanny starts is in its group)
+    return subprocess.Popen(cmd, env=dict(env), stdout=log, stderr=subprocess.STDOUT,
+                            stdin=subprocess.DEVNULL, start_new_session=True,
+                            preexec_fn=lambda: _at_least_nice(nice))
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except (ProcessLookupError, PermissionError):
+        return False
+    return True
+
+
+def _stop(procs: list[subprocess.Popen[bytes]], timeout: float = 20.0,
+          grace: float = 5.0) -> None:
+    """SIGTERM each process (dask closes a nanny's worker process with it), wait up to
+    ``timeout`` seconds together, then SIGKILL what is left of each one's process group
+    (each was started in a group of its own, :func:`_spawn`)."""
+    for proc in procs:
+        if proc.poll() is None:
+            proc.terminate()
+    deadline = time.monotonic() + timeout
+    for proc in procs:
+        try:
+            proc.wait(max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(grace)
+        # the group's other members (a nanny's worker process): a grace, then SIGKILL, then
+        # another grace (a zombie that nobody reaps would stay in the group: give up then)
+        for last in (False, True):
+            until = time.monotonic() + grace
+            while _group_alive(proc.pid) and time.monotonic() < until:
+                time.sleep(0.1)
+            if not _group_alive(proc.pid) or last:
+                break
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(proc.pid, signal.SIGKILL)
+
+
+@contextlib.contextmanager
+def dask_cluster(workers: int, home: Path, env: Mapping[str, str], cache: Path,
+                 nice: int = CLUSTER_NICE, timeout: float = 180.0) -> Iterator[Cluster]:
+    """A ``dask scheduler`` and ``workers`` ``dask worker`` processes on 127.0.0.1 (output to
+    ``home/dask.log``), each checked (:func:`check_workers`) once up; all stopped on exit."""
+    from distributed import Client
+
+    address, scheduler_cmd, worker_cmds = cluster_commands(free_port(), workers, home / "dask")
+    procs: list[subprocess.Popen[bytes]] = []
+    with (home / "dask.log").open("wb") as log:
+        try:
+            procs.append(_spawn(scheduler_cmd, env, log, nice))
+            procs += [_spawn(cmd, env, log, nice) for cmd in worker_cmds]
+            with Client(address, timeout=f"{timeout}s") as client:
+                client.wait_for_workers(workers, timeout=timeout)
+                found = client.run(probe)
+            problems = check_workers(found, this_checkout_src() / "ghmpc" / "__init__.py",
+                                     cache / "codegen", nice)
+            if problems:
+                raise RuntimeError("the bench's dask workers are not as the app needs them: "
+                                   + "; ".join(problems))
+            yield Cluster(address, procs[0].pid, [p.pid for p in procs[1:]],
+                          [scheduler_cmd, *worker_cmds], found)
+        finally:
+            _stop(procs[1:] + procs[:1])  # the workers first, then their scheduler
+
+
+def _terminate_as_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def bench(sessions: int, workers: int, browsers: int, max_minutes: float,
-          cold_cache: bool = False) -> dict[str, Any]:
-    with tempfile.TemporaryDirectory(prefix="ghmpc-bench-load-") as home:
+          cold_cache: bool = False, scheduler_workers: int = 0,
+          project_cores: int = PROJECT_CORES) -> dict[str, Any]:
+    """The load of ``sessions`` on one server, whose runs go to its own ``workers`` or, with
+    ``scheduler_workers``, to a dask scheduler with that many workers in other processes."""
+    with tempfile.TemporaryDirectory(prefix="ghmpc-bench-load-") as home, \
+            contextlib.ExitStack() as stack:
         data_dir = Path(home) / "app-data"
+        runs_dir = Path(home) / "run-clock"
+        runs_dir.mkdir()
         env = {**os.environ, "HOME": home, "GHMPC_APP_DIR": str(data_dir),
                "GHMPC_APP_POOL": "dask", "GHMPC_APP_WORKERS": str(workers),
                "GHMPC_APP_MAX_JOBS": "2", "STREAMLIT_BROWSER_GATHER_USAGE_STATS": "false"}
@@ -399,29 +653,50 @@ def bench(sessions: int, workers: int, browsers: int, max_minutes: float,
         cache = Path(home) / "cache" if cold_cache else Path(
             os.environ.get("GHMPC_CACHE_DIR") or Path.home() / ".cache" / "ghmpc")
         env["GHMPC_CACHE_DIR"] = str(cache)
-        with (Path(home) / "app.log").open("wb") as log, serve_app(env, home, log) as app:
-            url, proc = app.url, app.proc
-            monitor = Monitor(url, proc.pid, data_dir)
-            monitor.start()
-            load_before = os.getloadavg()
-            # the clients below the server: this process (the light sessions) and the
-            # browsers it starts from now on
-            os.nice(BROWSER_NICE - os.nice(0))
-            groups = {"server": [proc.pid], "workers": [proc.pid]}
-            cpu0, own0 = _cpu(groups), os.times()
-            t0 = time.time()
-            out = asyncio.run(drive(url, sessions, browsers, monitor, t0 + max_minutes * 60))
-            cpu1, own1 = _cpu(groups), os.times()  # the server is not reaped yet: only the
-            # browsers' processes are in this process's children's times
-            monitor.stop.set()
-            monitor.join(10)
-            walls = _wall_times(data_dir)
-            hwm = monitor.vm_hwm_mb()
+        cluster: Cluster | None = None
+        if scheduler_workers:
+            cluster = stack.enter_context(dask_cluster(
+                scheduler_workers, Path(home), cluster_env(env, runs_dir), cache))
+            env = {**env, "GHMPC_APP_SCHEDULER": cluster.address,
+                   "GHMPC_APP_WORKERS": str(scheduler_workers)}
+        else:  # the server's local cluster's workers time their runs too
+            env = {**env, RUNS_DIR_ENV: str(runs_dir),
+                   "DASK_DISTRIBUTED__WORKER__PRELOAD": json.dumps([str(WORKER_PRELOAD)])}
+        log = stack.enter_context((Path(home) / "app.log").open("wb"))
+        app = stack.enter_context(serve_app(env, home, log))
+        url, proc = app.url, app.proc
+        monitor = Monitor(url, proc.pid, data_dir,
+                          worker_roots=cluster.worker_pids if cluster else None)
+        monitor.start()
+        load_before = os.getloadavg()
+        # the clients below the server: this process (the light sessions) and the
+        # browsers it starts from now on
+        os.nice(BROWSER_NICE - os.nice(0))
+        groups: dict[str, list[tuple[int, str]]] = {"server": [(proc.pid, "self")]}
+        if cluster is None:
+            groups["workers"] = [(proc.pid, "children")]
+        else:  # the worker processes; their nannies (the `dask worker` processes) apart
+            groups["workers"] = [(pid, "children") for pid in cluster.worker_pids]
+            groups["nannies"] = [(pid, "self") for pid in cluster.worker_pids]
+            groups["scheduler"] = [(cluster.scheduler_pid, "self")]
+        cpu0, own0 = _cpu(groups), os.times()
+        t0 = time.time()
+        out = asyncio.run(drive(url, sessions, browsers, monitor, t0 + max_minutes * 60))
+        cpu1, own1 = _cpu(groups), os.times()  # the server and the cluster are not reaped
+        # yet: only the browsers' processes are in this process's children's times
+        monitor.stop.set()
+        monitor.join(10)
+        walls = _wall_times(data_dir)
+        runs = _run_records(runs_dir)
+        hwm = monitor.vm_hwm_mb()
+        stack.close()  # the server, then the cluster: its log is complete
         tail = (Path(home) / "app.log").read_text(errors="replace")[-3000:]
+        if cluster is not None and (out["failed"] or out["submit_errors"]):
+            tail += "\n--- dask.log ---\n" + (Path(home) / "dask.log").read_text(
+                errors="replace")[-3000:]
     interactions = out["interaction_s"]
     health = monitor.health_s
-    cpu_s = {"server": cpu1["server"] - cpu0["server"],
-             "workers": cpu1["workers"] - cpu0["workers"],
+    cpu_s = {**{group: cpu1[group] - cpu0[group] for group in groups},
              "light_clients_and_bench": (own1.user + own1.system) - (own0.user + own0.system),
              "browsers": (own1.children_user + own1.children_system)
              - (own0.children_user + own0.children_system)}
@@ -437,10 +712,22 @@ def bench(sessions: int, workers: int, browsers: int, max_minutes: float,
         "scenario": {"controller": "nempc", "days": 1.0, "dt_s": 120.0, "horizon": 30,
                      "steps": 720, "weather": "offline default",
                      "jit": "the app's default: compiled when a C compiler exists"},
-        "sessions": sessions, "workers": workers, "browser_sessions": browsers,
+        "sessions": sessions, "workers": scheduler_workers or workers,
+        "pool": "a dask scheduler and `dask worker` processes started by the bench "
+                "(GHMPC_APP_SCHEDULER)" if cluster else "the server's local cluster",
+        "browser_sessions": browsers,
         "light_sessions": out["light_sessions"],
         # from the first session opened to the last results drawn
         "cpu_s": {k: round(v, 2) for k, v in cpu_s.items()},
+        # each run's own figures in its worker (benchmarks/app_load_worker.py)
+        "run_cpu_s": _summary([float(r["cpu_s"]) for r in runs]),
+        "run_cpu_total_s": round(sum(float(r["cpu_s"]) for r in runs), 2),
+        "run_wall_in_worker_s": _summary([float(r["t_end"]) - float(r["t_start"])
+                                          for r in runs]),
+        "runs_in_workers": [{"worker": r["worker"], "cpu_s": round(float(r["cpu_s"]), 2),
+                             "wall_s": round(float(r["t_end"]) - float(r["t_start"]), 2),
+                             "state": r["state"]} for r in runs],
+        "projection": project(runs, project_cores, out["first_click"], out["last_drawn"]),
         "compile_cache": "cold (compiled during the runs)" if cold_cache else "warm",
         "submitted": out["submitted"], "completed": out["completed"],
         "failed": len(out["failed"]), "failures": out["failed"],
@@ -466,12 +753,44 @@ def bench(sessions: int, workers: int, browsers: int, max_minutes: float,
         "target": TARGET,
         "server_log_tail": tail if out["failed"] or out["submit_errors"] else "",
     }
+    if cluster is not None:
+        result["scheduler"] = {
+            "workers": scheduler_workers, "threads_per_worker": 1, "nice": CLUSTER_NICE,
+            "commands": [" ".join(cmd) for cmd in cluster.commands],
+            "environment": "this checkout's src first on PYTHONPATH, DASK_CONFIG="
+                           "examples/dask-workers.yaml, DASK_DISTRIBUTED__SCHEDULER__"
+                           "ALLOWED_FAILURES=0, the server's GHMPC_CACHE_DIR",
+            "checked": {"ghmpc": sorted({w["ghmpc"] for w in cluster.workers.values()}),
+                        "cache_dir": sorted({w["cache_dir"] for w in cluster.workers.values()}),
+                        "cache_files": sorted({w["cache_files"]
+                                               for w in cluster.workers.values()}),
+                        "nice": sorted({w["nice"] for w in cluster.workers.values()})}}
     slowest = _pct(interactions, 0.95)  # the target: the page interaction's p95 while queued
     result["meets_target"] = bool(
         sessions >= TARGET["sessions"] and out["completed"] == sessions and not out["failed"]
         and slowest is not None and slowest <= TARGET["interaction_s"]
         and out["all_done_s"] is not None and out["all_done_s"] <= TARGET["all_done_s"])
     return result
+
+
+SCHEDULER_WHAT = (
+    "benchmarks/bench_app_load.py --scheduler-workers N: the load of app_load.json with the "
+    "server's runs on a dask scheduler and N `dask worker` processes (one thread each, nice "
+    "10) that the bench starts on this machine; one entry a worker count, under `runs`. On "
+    "this machine the workers share its cores: `run_cpu_s` (each run's CPU seconds in its "
+    "worker) and `projection` (the all-done time on a host of `projection.cores` cores) say "
+    "what more cores give")
+
+
+def with_entry(old: Mapping[str, Any] | None, workers: int,
+               result: dict[str, Any]) -> dict[str, Any]:
+    """The scheduler results file with ``result`` as the entry of ``workers`` workers (the
+    other counts' entries of ``old`` kept), the entries by worker count, the latest entry's
+    machine at the top."""
+    runs = {**((old or {}).get("runs") or {}), str(workers): result}
+    return {"what": SCHEDULER_WHAT, "projection_how": PROJECTION_HOW,
+            "machine": result.get("machine"),
+            "runs": {k: runs[k] for k in sorted(runs, key=int)}}
 
 
 def main() -> None:
@@ -485,20 +804,38 @@ def main() -> None:
                         help="stop waiting for runs after this long")
     parser.add_argument("--cold-cache", action="store_true",
                         help="compile the NMPC's derivatives afresh (a new server's first run)")
-    parser.add_argument("--out", type=Path, default=OUT)
+    parser.add_argument("--scheduler-workers", type=int, default=0, metavar="N",
+                        help="run on a dask scheduler with N `dask worker` processes that the "
+                             "bench starts (GHMPC_APP_SCHEDULER; --workers is then unused)")
+    parser.add_argument("--project-cores", type=int, default=PROJECT_CORES,
+                        help="cores of the host the all-done time is projected for")
+    parser.add_argument("--out", type=Path, default=None,
+                        help=f"results file (default: {OUT.relative_to(HERE.parent)}, with "
+                             f"--scheduler-workers {SCHEDULER_OUT.relative_to(HERE.parent)})")
     args = parser.parse_args()
     if args.sessions < 1 or args.workers < 1 or not 0 <= args.browsers <= args.sessions:
         parser.error("--sessions and --workers must be at least 1, --browsers 0 to --sessions")
+    if args.scheduler_workers < 0 or args.project_cores < 1:
+        parser.error("--scheduler-workers must be at least 0, --project-cores at least 1")
+    # a SIGTERM (a service manager, `kill`) stops the bench as a Ctrl-C does: the server,
+    # the cluster and the browsers are stopped on the way out
+    signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     result = bench(args.sessions, args.workers, args.browsers, args.max_minutes,
-                   args.cold_cache)
+                   args.cold_cache, args.scheduler_workers, args.project_cores)
     import playwright
     import streamlit
 
     result["machine"] = {**machine_info(), "streamlit": streamlit.__version__,
                          "playwright": getattr(playwright, "__version__", "?"),
                          "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2))
+    out = args.out or (SCHEDULER_OUT if args.scheduler_workers else OUT)
+    if args.scheduler_workers:
+        old = json.loads(out.read_text()) if out.is_file() else None
+        written = with_entry(old, args.scheduler_workers, result)
+    else:
+        written = result
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(written, indent=2))
     print(json.dumps({k: v for k, v in result.items() if k != "server_log_tail"}, indent=2))
 
 

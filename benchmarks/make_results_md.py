@@ -258,12 +258,42 @@ def app_load_tables(d: Json) -> list[Table]:
         light = d.get("light_sessions") or {}
         summary.insert(1, ["sessions in chromium / light (WebSocket)",
                            f"{d.get('browser_sessions')} / {light.get('n', '–')}"])
+    if get(d, "run_cpu_s", "n"):
+        rows.insert(4, _stats_row("run CPU in its worker", d.get("run_cpu_s")))
+        rows.insert(4, _stats_row("run wall in its worker", d.get("run_wall_in_worker_s")))
+    proj = d.get("projection") or {}
+    if proj:
+        summary.insert(-1, [f"projected all done on {proj.get('cores')} cores",
+                            f"{fmt(proj.get('all_done_s'))} s ({proj.get('waves')} wave"
+                            f"{'' if proj.get('waves') == 1 else 's'}; `projection` says how)"])
     tables: list[Table] = [("Load", ["", ""], summary), ("Times", head, rows)]
     cpu = d.get("cpu_s") or {}
     if cpu:
         tables.append(("CPU seconds from the first session to the last results",
                        ["processes", "CPU-s"],
                        [[k.replace("_", " "), fmt(v, ".1f")] for k, v in cpu.items()]))
+    return tables
+
+
+def app_load_scheduler_tables(d: Json) -> list[Table]:
+    """The worker counts side by side, then each count's tables as for ``app_load.json``."""
+    runs = d.get("runs") or {}
+    head = ["workers", "sessions", "completed / failed", "all done [s]", "run CPU, median [s]",
+            "run wall in its worker, median [s]", "workers' CPU [s]", "projected all done [s]",
+            "written"]
+    rows = [[str(n), str(r.get("sessions", "–")), f"{r.get('completed')} / {r.get('failed')}",
+             fmt(r.get("all_done_s")), fmt(get(r, "run_cpu_s", "median")),
+             fmt(get(r, "run_wall_in_worker_s", "median")), fmt(get(r, "cpu_s", "workers")),
+             fmt(get(r, "projection", "all_done_s")), str(get(r, "machine", "date") or "–")]
+            for n, r in runs.items()]
+    cores = {get(r, "projection", "cores") for r in runs.values()} - {None}
+    caption = "All done against the workers" + (
+        f" (projected: on {', '.join(map(str, sorted(cores)))} cores, `projection_how`)"
+        if cores else "")
+    tables: list[Table] = [(caption, head, rows)]
+    for n, r in runs.items():
+        tables += [(f"{n} workers: {sub}", header, body)
+                   for sub, header, body in app_load_tables(r)]
     return tables
 
 
@@ -470,6 +500,14 @@ SECTIONS: dict[str, Section] = {
         "how the sessions were driven; with light sessions, the CPU of the server, its workers "
         "and the clients apart).",
         app_load_tables),
+    "app_load_scheduler": Section(
+        "The app under load, runs on a dask scheduler",
+        f"{_PY} benchmarks/bench_app_load.py --scheduler-workers N",
+        "The same load with the server's runs on a `dask scheduler` and N `dask worker` "
+        "processes the bench starts (`GHMPC_APP_SCHEDULER`), one entry a worker count. The "
+        "workers share this machine's cores: each run's CPU seconds in its worker and the "
+        "projected all-done time on a larger host say what more cores give.",
+        app_load_scheduler_tables),
     "quality": Section(
         "Quality of the fast path: closed-loop totals", f"{_PY} benchmarks/bench_quality.py",
         "The same 3-day closed loop with the fast path and with IPOPT, for both model "
