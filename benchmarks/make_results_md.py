@@ -465,6 +465,37 @@ def bound_tables(d: Json) -> list[Table]:
               "rule's share", "nempc's share"], nets)]
 
 
+def horizon_tables(d: Json) -> list[Table]:
+    nets, cost = [], []
+    for r in (d.get("periods") or {}).values():
+        net, share = r.get("nets_eur") or {}, r.get("shares_of_bound_gain") or {}
+        value = r.get("value_of_a_perfect_forecast_eur") or {}
+        nets.append([fmt(r.get("days"), "g"), str(r.get("economics", "–")),
+                     *(fmt(net.get(c), ",.2f") for c in ("none", "rule", "nempc", "nempc-day")),
+                     fmt(r.get("bound_net_eur"), ",.2f"),
+                     *(pct(share.get(c)) for c in ("rule", "nempc", "nempc-day")),
+                     *(fmt((value.get(c) or {}).get("noisy"), ",.2f")
+                       for c in ("nempc", "nempc-day"))])
+        for c in ("nempc", "nempc-day"):
+            sv = (r.get("solver") or {}).get(c) or {}
+            cost.append([fmt(r.get("days"), "g"), str(r.get("economics", "–")), f"`{c}`",
+                         fmt(sv.get("cpu_s_total"), ",.0f"),
+                         fmt(1e3 * sv["solve_time_median_s"] if sv.get("solve_time_median_s")
+                             is not None else None),
+                         fmt(1e3 * sv["solve_time_p95_s"] if sv.get("solve_time_p95_s")
+                             is not None else None),
+                         pct(sv.get("converged_share"))])
+    return [("Net of each controller (perfect forecast), share of the bound's gain over none, "
+             "value of a perfect forecast (net on the actual weather − net on the noisy one)",
+             ["days", "economics", "none [EUR]", "rule [EUR]", "1-h NMPC [EUR]",
+              "day-ahead NMPC [EUR]", "bound [EUR]", "rule's share", "1-h share",
+              "day-ahead share", "1-h forecast value [EUR]", "day-ahead forecast value [EUR]"],
+             nets),
+            ("What each horizon costs (perfect forecast)",
+             ["days", "economics", "column", "solver CPU [s]", "median step [ms]",
+              "p95 step [ms]", "converged"], cost)]
+
+
 def generic_tables(d: Json) -> list[Table]:
     rows = [[f"`{k}`", fmt(v, ".4g") if isinstance(v, int | float) else str(v)]
             for k, v in d.items() if isinstance(v, int | float | str | bool) and k != "machine"]
@@ -524,6 +555,15 @@ SECTIONS: dict[str, Section] = {
         "league's process, the bound its first column), the plant's realised net against the "
         "plan's, and each controller's share of the bound's gain over no control.",
         bound_tables),
+    "horizon": Section(
+        "How close to the bound, by horizon",
+        f"{_PY} benchmarks/bench_horizon.py --days 3,15 --economics market,paper",
+        "One `ghmpc league --controllers none,rule,nempc,nempc-day --forecast perfect,noisy` "
+        "per period and preset (offline default, dt = 120 s, N = 30, corrected model): the "
+        "1-hour and the day-ahead NMPC (30 x 120 s + 23 x 3600 s), their share of the "
+        "clairvoyant bound's gain over no control where bound.json holds the bound of the "
+        "same scenario, the value of a perfect forecast for each horizon, and their solver "
+        "time.", horizon_tables),
     "table": Section(
         "The 15-day table", f"{_PY} benchmarks/bench_table.py",
         "`ghmpc reproduce table --days 15` (the paper's 8 runs on 2 workers): the command's "

@@ -61,6 +61,20 @@ def test_stagewise_derivatives_equal_ad_of_the_whole_nlp(model, transcription, o
     # interpreted stage functions: the assembly is what is checked here (compiling is below)
     mpc = EconomicMPC(model, MPCSettings(solver="ipopt", horizon=4, dt=DT, transcription=transcription,
                                          objective=objective, derivatives="stagewise"))
+    _check_stagewise(mpc)
+
+
+@pytest.mark.parametrize("extra", [{"terminal_tail_s": 0.0}, {"horizon_hours": 3.0}])
+def test_stagewise_derivatives_hold_for_a_flat_terminal_and_a_day_ahead_horizon(model, extra):
+    """A terminal value of no curvature (its Hessian block empty) and a day-ahead horizon
+    (stages of two lengths, one stage function): the same assembly, equal to AD."""
+    mpc = EconomicMPC(model, MPCSettings(solver="ipopt", horizon=4, dt=DT,
+                                         derivatives="stagewise", **extra))
+    assert mpc.ocp.multirate == ("horizon_hours" in extra)
+    _check_stagewise(mpc)
+
+
+def _check_stagewise(mpc: EconomicMPC) -> None:
     assert mpc.derivatives.startswith("stage-wise")
     s = mpc.solver
     rng = np.random.default_rng(1)

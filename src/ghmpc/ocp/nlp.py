@@ -291,7 +291,9 @@ class HorizonNLP:
 
 def pattern_of(n: int, rows: np.ndarray, cols: np.ndarray) -> tuple[ca.Sparsity, np.ndarray]:
     """Sparsity of the union of (row, col) entries and each entry's nonzero index in it."""
-    key = cols.astype(np.int64) * n + rows
+    # an empty block (a terminal term without curvature) is a float array: indices are ints
+    rows, cols = np.asarray(rows, np.int64), np.asarray(cols, np.int64)
+    key = cols * n + rows
     uniq, where = np.unique(key, return_inverse=True)  # sorted by column, then row
     sp = ca.Sparsity.triplet(n, n, (uniq % n).tolist(), (uniq // n).tolist())
     return sp, where
