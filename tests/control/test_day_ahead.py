@@ -26,7 +26,8 @@ def test_the_grid_is_n_fine_intervals_then_coarse_ones():
     assert s.grid == (1,) * 30 + (30,) * 23
     assert (s.n_intervals, s.span_steps, s.multirate) == (53, 720, True)
     assert s.describe_grid() == "30 x 120 s + 23 x 3600 s (24.0 h)"
-    assert s.tail_s == 12 * 3600.0
+    assert s.tail_s == 0.0 and MPCSettings().tail_s == 1800.0  # no terminal value by default
+    assert MPCSettings(horizon_hours=24.0, terminal_tail_s=600.0).tail_s == 600.0
     # a day-ahead horizon that does not end on a coarse interval ends past it
     assert MPCSettings(horizon=30, dt=120.0, horizon_hours=2.5).grid == (1,) * 30 + (30, 30)
     # within the fine part: no coarse interval

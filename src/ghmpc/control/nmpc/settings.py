@@ -71,7 +71,7 @@ class MPCSettings:
         ``increment`` (ghmpc, C5) or ``faithful`` (the reference's, docs/control.md, "Economic NMPC").
     terminal_tail_s
         Duration over which the growth rate at the horizon end is rewarded; ``None`` = half
-        the horizon. [s]
+        the horizon, or 0 with a day-ahead horizon (:attr:`tail_s`). [s]
     move_penalty
         Penalty on input changes. [EUR per %² per step]
     rate_limit
@@ -234,8 +234,14 @@ class MPCSettings:
 
     @property
     def tail_s(self) -> float:
-        span = self.span_steps * self.dt
-        return 0.5 * span if self.terminal_tail_s is None else self.terminal_tail_s
+        """``terminal_tail_s``, or by default half the horizon; a day-ahead horizon's default
+        is 0 (docs/control.md, "A day-ahead horizon": its plan's increments cover a day, and a
+        growth rate credited for half of it at whatever hour the horizon ends biased the plans:
+        3 days under the paper's prices netted 371.04 EUR with 12 h, 374.85 with 30 min and
+        377.22 with none)."""
+        if self.terminal_tail_s is not None:
+            return self.terminal_tail_s
+        return 0.0 if self.multirate else 0.5 * self.horizon * self.dt
 
 
 __all__ = ["JIT_OFF", "JIT_ON", "MPCSettings", "SLACK_UNIT", "SUCCESS", "SolverName",
