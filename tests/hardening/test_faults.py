@@ -462,8 +462,8 @@ def test_an_acceptable_level_solve_is_applied_but_not_counted_converged(setup, m
 
     def acceptable_once(self, args, solver=None):
         out = real(self, args, solver)
-        calls["n"] += 1
-        if calls["n"] == 2:
+        if self.counters.solves == 1 and not calls["n"]:  # the first solve of step 1
+            calls["n"] += 1
             out.status = "Solved_To_Acceptable_Level"
         return out
 
