@@ -13,7 +13,8 @@ bound's gain over no control, ``(net - net_none) / (net_bound - net_none)``.
 Run: .venv/bin/python benchmarks/bench_horizon.py [--days 3,15] [--economics market,paper]
      [--forecast perfect,noisy]
 Writes benchmarks/results/horizon.json after each league (entries already in the file are
-kept).
+kept); ``--rescore`` runs nothing and scores the file's leagues against bound.json as it is
+(after ``bench_bound.py`` measured more bounds).
 """
 
 from __future__ import annotations
@@ -85,21 +86,26 @@ def league(days: float, economics: str, kinds: list[str], folder: Path, log_to: 
     value = {c: {kind: nets[c] - nets[league_column(c, kind)] for kind in kinds
                  if kind != "perfect" and league_column(c, kind) in nets}
              for c in HORIZONS if c in nets}
-    bound, key = bound_net(days, economics)
-    shares = None
-    if bound is not None and "none" in nets and bound > nets["none"]:
-        shares = {c: (v - nets["none"]) / (bound - nets["none"]) for c, v in nets.items()}
     row.update({
         "horizons": HORIZONS,
         "nets_eur": nets,
         "value_of_a_perfect_forecast_eur": value,
-        "bound_net_eur": bound,
-        "bound_entry": key and f"bound.json periods.{key}",
-        "shares_of_bound_gain": shares,
         "solver": solver,
         "measured_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     })
-    return row
+    return scored(row)
+
+
+def scored(row: dict[str, Any]) -> dict[str, Any]:
+    """``row`` with the bound of its scenario from bound.json and each column's share of the
+    bound's gain over no control (None where bound.json has no such bound)."""
+    nets = row.get("nets_eur") or {}
+    bound, key = bound_net(float(row["days"]), str(row["economics"]))
+    shares = None
+    if bound is not None and "none" in nets and bound > nets["none"]:
+        shares = {c: (v - nets["none"]) / (bound - nets["none"]) for c, v in nets.items()}
+    return {**row, "bound_net_eur": bound, "bound_entry": key and f"bound.json periods.{key}",
+            "shares_of_bound_gain": shares}
 
 
 def main() -> None:
@@ -110,7 +116,15 @@ def main() -> None:
                     help="comma-separated forecast kinds (perfect first)")
     ap.add_argument("--log", type=Path, default=Path(tempfile.gettempdir()) / "bench_horizon.log",
                     help="where each league's output goes")
+    ap.add_argument("--rescore", action="store_true",
+                    help="run nothing: score the file's leagues against bound.json as it is now")
     args = ap.parse_args()
+    if args.rescore:
+        d = json.loads(OUT.read_text(encoding="utf-8"))
+        d["periods"] = {k: scored(r) if r.get("exit_code") == 0 else r
+                        for k, r in d["periods"].items()}
+        OUT.write_text(json.dumps(d, indent=2))
+        return
     kinds = [k.strip() for k in args.forecast.split(",") if k.strip()]
     at_start = calibration()
     for days in (float(d) for d in args.days.split(",")):
