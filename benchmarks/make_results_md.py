@@ -134,11 +134,13 @@ def _solve_row(name: str, r: Json, runs: Json) -> list[str]:
     s, it = r.get("solve_ms") or {}, r.get("iterations") or {}
     after = r.get("solve_ms_after_first_step") or {}
     config = r.get("config") or {}
-    ref_median = get(runs, f"ref{config.get('horizon')}", "solve_ms", "median")
+    ref_name = "ref_day" if config.get("horizon_hours") else f"ref{config.get('horizon')}"
+    ref_median = get(runs, ref_name, "solve_ms", "median")
     ratio = ref_median / s["median"] if ref_median and s.get("median") else None
     took = None if config.get("solver") == "ipopt" else r.get("ipopt_fallbacks")
     return [f"`{name}`", " / ".join(fmt(s.get(k)) for k in ("median", "mean", "p99")),
-            fmt(after.get("p99")), f"{fmt(it.get('median'), 'g')} / {fmt(it.get('mean'), '.1f')}",
+            fmt(after.get("p99")), fmt(r.get("first_step_ms"), ".0f"),
+            f"{fmt(it.get('median'), 'g')} / {fmt(it.get('mean'), '.1f')}",
             pct(r.get("converged_share")),
             "–" if took is None else f"{took} of {r.get('steps')}",
             fmt(r.get("projected_15_days_min_first_step_once", r.get("projected_15_days_min"))),
@@ -149,8 +151,8 @@ def mpc_tables(d: Json) -> list[Table]:
     runs = d.get("runs", {})
     configs = list(get(d, "against_targets", "configs") or [])
     head = ["configuration", "median / mean / p99 solve [ms]", "p99 after the first step [ms]",
-            "iterations median / mean", "converged", "steps IPOPT took over",
-            "15 days, projected [min]", "IPOPT median / this (same N)"]
+            "first step [ms]", "iterations median / mean", "converged", "steps IPOPT took over",
+            "15 days, projected [min]", "IPOPT median / this (same horizon)"]
     out: list[Table] = [("The script's default configurations (one invocation)", head,
                          [_solve_row(n, runs[n], runs) for n in configs if n in runs])]
     others = [n for n in runs if n not in configs]
@@ -174,7 +176,16 @@ def mpc_tables(d: Json) -> list[Table]:
             ["N = 60 median", f"≤ {t.get('N60_median_ms')} ms", yes(get(met, "fast60", "median_met"))],
             ["15 days (first step once)", f"≤ {t.get('15_days_min')} min",
              yes(get(met, "fast30", "15_days_first_step_once_met"))]]
-    out.append(("Targets, the fast path (`fast30`, `fast60`)", ["target", "limit", "met"], rows))
+    if "first_step_ms" in t:
+        rows.insert(3, ["N = 30 first step", f"≤ {t.get('first_step_ms')} ms",
+                        yes(get(met, "fast30", "first_step_met"))])
+    if "day_median_ms" in t:
+        rows += [["day-ahead median", f"≤ {t.get('day_median_ms')} ms",
+                  yes(get(met, "fast_day", "median_met"))],
+                 ["day-ahead 15 days (first step once)", f"≤ {t.get('15_days_min')} min",
+                  yes(get(met, "fast_day", "15_days_first_step_once_met"))]]
+    out.append(("Targets, the fast path (`fast30`, `fast60`, `fast_day`)",
+                ["target", "limit", "met"], rows))
     return out
 
 
@@ -247,12 +258,42 @@ def app_load_tables(d: Json) -> list[Table]:
         light = d.get("light_sessions") or {}
         summary.insert(1, ["sessions in chromium / light (WebSocket)",
                            f"{d.get('browser_sessions')} / {light.get('n', '–')}"])
+    if get(d, "run_cpu_s", "n"):
+        rows.insert(4, _stats_row("run CPU in its worker", d.get("run_cpu_s")))
+        rows.insert(4, _stats_row("run wall in its worker", d.get("run_wall_in_worker_s")))
+    proj = d.get("projection") or {}
+    if proj:
+        summary.insert(-1, [f"projected all done on {proj.get('cores')} cores",
+                            f"{fmt(proj.get('all_done_s'))} s ({proj.get('waves')} wave"
+                            f"{'' if proj.get('waves') == 1 else 's'}; `projection` says how)"])
     tables: list[Table] = [("Load", ["", ""], summary), ("Times", head, rows)]
     cpu = d.get("cpu_s") or {}
     if cpu:
         tables.append(("CPU seconds from the first session to the last results",
                        ["processes", "CPU-s"],
                        [[k.replace("_", " "), fmt(v, ".1f")] for k, v in cpu.items()]))
+    return tables
+
+
+def app_load_scheduler_tables(d: Json) -> list[Table]:
+    """The worker counts side by side, then each count's tables as for ``app_load.json``."""
+    runs = d.get("runs") or {}
+    head = ["workers", "sessions", "completed / failed", "all done [s]", "run CPU, median [s]",
+            "run wall in its worker, median [s]", "workers' CPU [s]", "projected all done [s]",
+            "written"]
+    rows = [[str(n), str(r.get("sessions", "–")), f"{r.get('completed')} / {r.get('failed')}",
+             fmt(r.get("all_done_s")), fmt(get(r, "run_cpu_s", "median")),
+             fmt(get(r, "run_wall_in_worker_s", "median")), fmt(get(r, "cpu_s", "workers")),
+             fmt(get(r, "projection", "all_done_s")), str(get(r, "machine", "date") or "–")]
+            for n, r in runs.items()]
+    cores = {get(r, "projection", "cores") for r in runs.values()} - {None}
+    caption = "All done against the workers" + (
+        f" (projected: on {', '.join(map(str, sorted(cores)))} cores, `projection_how`)"
+        if cores else "")
+    tables: list[Table] = [(caption, head, rows)]
+    for n, r in runs.items():
+        tables += [(f"{n} workers: {sub}", header, body)
+                   for sub, header, body in app_load_tables(r)]
     return tables
 
 
@@ -424,6 +465,37 @@ def bound_tables(d: Json) -> list[Table]:
               "rule's share", "nempc's share"], nets)]
 
 
+def horizon_tables(d: Json) -> list[Table]:
+    nets, cost = [], []
+    for r in (d.get("periods") or {}).values():
+        net, share = r.get("nets_eur") or {}, r.get("shares_of_bound_gain") or {}
+        value = r.get("value_of_a_perfect_forecast_eur") or {}
+        nets.append([fmt(r.get("days"), "g"), str(r.get("economics", "–")),
+                     *(fmt(net.get(c), ",.2f") for c in ("none", "rule", "nempc", "nempc-day")),
+                     fmt(r.get("bound_net_eur"), ",.2f"),
+                     *(pct(share.get(c)) for c in ("rule", "nempc", "nempc-day")),
+                     *(fmt((value.get(c) or {}).get("noisy"), ",.2f")
+                       for c in ("nempc", "nempc-day"))])
+        for c in ("nempc", "nempc-day"):
+            sv = (r.get("solver") or {}).get(c) or {}
+            cost.append([fmt(r.get("days"), "g"), str(r.get("economics", "–")), f"`{c}`",
+                         fmt(sv.get("cpu_s_total"), ",.0f"),
+                         fmt(1e3 * sv["solve_time_median_s"] if sv.get("solve_time_median_s")
+                             is not None else None),
+                         fmt(1e3 * sv["solve_time_p95_s"] if sv.get("solve_time_p95_s")
+                             is not None else None),
+                         pct(sv.get("converged_share"))])
+    return [("Net of each controller (perfect forecast), share of the bound's gain over none, "
+             "value of a perfect forecast (net on the actual weather − net on the noisy one)",
+             ["days", "economics", "none [EUR]", "rule [EUR]", "1-h NMPC [EUR]",
+              "day-ahead NMPC [EUR]", "bound [EUR]", "rule's share", "1-h share",
+              "day-ahead share", "1-h forecast value [EUR]", "day-ahead forecast value [EUR]"],
+             nets),
+            ("What each horizon costs (perfect forecast)",
+             ["days", "economics", "column", "solver CPU [s]", "median step [ms]",
+              "p95 step [ms]", "converged"], cost)]
+
+
 def generic_tables(d: Json) -> list[Table]:
     rows = [[f"`{k}`", fmt(v, ".4g") if isinstance(v, int | float) else str(v)]
             for k, v in d.items() if isinstance(v, int | float | str | bool) and k != "machine"]
@@ -459,6 +531,14 @@ SECTIONS: dict[str, Section] = {
         "how the sessions were driven; with light sessions, the CPU of the server, its workers "
         "and the clients apart).",
         app_load_tables),
+    "app_load_scheduler": Section(
+        "The app under load, runs on a dask scheduler",
+        f"{_PY} benchmarks/bench_app_load.py --scheduler-workers N",
+        "The same load with the server's runs on a `dask scheduler` and N `dask worker` "
+        "processes the bench starts (`GHMPC_APP_SCHEDULER`), one entry a worker count. The "
+        "workers share this machine's cores: each run's CPU seconds in its worker and the "
+        "projected all-done time on a larger host say what more cores give.",
+        app_load_scheduler_tables),
     "quality": Section(
         "Quality of the fast path: closed-loop totals", f"{_PY} benchmarks/bench_quality.py",
         "The same 3-day closed loop with the fast path and with IPOPT, for both model "
@@ -475,6 +555,15 @@ SECTIONS: dict[str, Section] = {
         "league's process, the bound its first column), the plant's realised net against the "
         "plan's, and each controller's share of the bound's gain over no control.",
         bound_tables),
+    "horizon": Section(
+        "How close to the bound, by horizon",
+        f"{_PY} benchmarks/bench_horizon.py --days 3,15 --economics market,paper",
+        "One `ghmpc league --controllers none,rule,nempc,nempc-day --forecast perfect,noisy` "
+        "per period and preset (offline default, dt = 120 s, N = 30, corrected model): the "
+        "1-hour and the day-ahead NMPC (30 x 120 s + 23 x 3600 s), their share of the "
+        "clairvoyant bound's gain over no control where bound.json holds the bound of the "
+        "same scenario, the value of a perfect forecast for each horizon, and their solver "
+        "time.", horizon_tables),
     "table": Section(
         "The 15-day table", f"{_PY} benchmarks/bench_table.py",
         "`ghmpc reproduce table --days 15` (the paper's 8 runs on 2 workers): the command's "
