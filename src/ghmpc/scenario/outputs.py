@@ -172,12 +172,17 @@ def _bound_lines(bound: dict[str, Any] | None) -> list[str]:
     if bound is None:
         return []
     sv, grid = bound["solver"], bound["control_grid"]
+    # a windowed period: how it was solved and which plan played (a polish at its cap is no
+    # failure when the stitched plan plays)
+    method = (f" Solved by {bound['method']}; played back: {bound['played_back']}."
+              if "method" in bound else "")
     return [
         "## Clairvoyant bound", "",
         f"One optimal control problem over the whole period ({grid['intervals']:,} intervals "
         f"of {grid['dt_s']:g} s; inputs {grid['inputs']}; dynamics {grid['dynamics']}), "
-        f"{bound['knowledge']} known, objective {bound['objective']}. IPOPT (MUMPS): "
-        f"{sv['solver_status']} after {sv['iterations']} iterations, {sv['solve_wall_s']:,.1f} s "
+        f"{bound['knowledge']} known, objective {bound['objective']}.{method} IPOPT (MUMPS), "
+        f"last solve: {sv['solver_status']} after {sv['iterations']:,} iterations in all, "
+        f"{sv['solve_wall_s']:,.1f} s "
         f"wall, {sv['solve_cpu_s']:,.1f} s CPU, peak memory {sv['peak_rss_mb']:,.0f} MB; "
         f"{sv['variables']:,} variables, {sv['constraints']:,} constraints; started from "
         f"the economic MPC's closed loop (planned net {fmt_money(sv['guess_planned_net_eur'])}, "
