@@ -43,12 +43,7 @@ def step_cost(s: RunSettings) -> int:
 def mpc_intervals(s: RunSettings) -> int:
     """The intervals of one MPC optimisation: the horizon's steps, and a day-ahead horizon's
     coarse ones (:attr:`~ghmpc.control.nmpc.settings.MPCSettings.grid`)."""
-    if not s.horizon_hours:
-        return int(s.horizon)
-    from ghmpc.control.nmpc.settings import MPCSettings
-
-    return MPCSettings(horizon=int(s.horizon), dt=float(s.dt),
-                       horizon_hours=float(s.horizon_hours)).n_intervals
+    return int(s.horizon) if not s.horizon_hours else int(s.mpc_grid().n_intervals)
 
 
 def estimated_run_s(controller: str, steps: int, horizon: int,

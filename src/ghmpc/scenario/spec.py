@@ -454,14 +454,19 @@ class Scenario:
         """Steps of ``dt`` the controller's forecast reaches past now (its rows are one
         more): the MPC's horizon, or a day-ahead horizon's span
         (:attr:`~ghmpc.control.nmpc.settings.MPCSettings.span_steps`)."""
-        c = self.control
-        if not c.horizon_hours:
-            return int(c.horizon)
+        return int(self.control.horizon) if not self.control.horizon_hours else \
+            self.mpc_grid().span_steps
+
+    def mpc_grid(self) -> Any:
+        """The MPC's horizon grid as :class:`~ghmpc.control.nmpc.settings.MPCSettings` (its
+        ``grid``, ``n_intervals``, ``span_steps``), ``coarse_dt`` from the controller
+        options."""
         from ghmpc.control.nmpc.settings import MPCSettings
 
+        c = self.control
         coarse = c.controller_options.get("coarse_dt", MPCSettings.coarse_dt)
         return MPCSettings(horizon=c.horizon, dt=self.dt, horizon_hours=c.horizon_hours,
-                           coarse_dt=coarse, transcription=c.transcription).span_steps  # type: ignore[arg-type]
+                           coarse_dt=coarse, transcription=c.transcription)  # type: ignore[arg-type]
 
     def run_start(self) -> tuple[pd.Timestamp, str | None]:
         """The run's first stamp (UTC) and, when it is not ``start``, the note that says why.

@@ -235,10 +235,9 @@ class MPCSettings:
     @property
     def tail_s(self) -> float:
         """``terminal_tail_s``, or by default half the horizon; a day-ahead horizon's default
-        is 0 (docs/control.md, "A day-ahead horizon": its plan's increments cover a day, and a
-        growth rate credited for half of it at whatever hour the horizon ends biased the plans:
-        3 days under the paper's prices netted 371.04 EUR with 12 h, 374.85 with 30 min and
-        377.22 with none)."""
+        is 0: its plan's increments cover a day, and a growth rate credited for half of it at
+        whatever hour the horizon ends biased the plans (docs/control.md, "A day-ahead
+        horizon", with the runs that measured it)."""
         if self.terminal_tail_s is not None:
             return self.terminal_tail_s
         return 0.0 if self.multirate else 0.5 * self.horizon * self.dt
