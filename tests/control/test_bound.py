@@ -15,6 +15,7 @@ from ghmpc.cli import app
 from ghmpc.control import bound
 from ghmpc.control.bound import MAX_INTERVALS
 from ghmpc.control.report import SHARE_LABEL, bound_shares
+from ghmpc.errors import ParameterError
 from ghmpc.scenario.run import run_scenario
 from ghmpc.scenario.settings import RunSettings
 
@@ -27,15 +28,20 @@ PLAYBACK_TOL_EUR = 1e-3
 SHORT = ["--days", "0.05", "--dt", "300", "--offline"]
 
 
+#: The league's controllers besides the bound, by league name: the day-ahead NMPC too.
+CONTROLLERS = {"none": {}, "rule": {}, "nempc": {}, "nempc-day": {"horizon_hours": 24.0}}
+
+
 @pytest.fixture(scope="module")
 def league():
-    return {c: run_scenario(RunSettings(controller=c, **COMMON))
-            for c in ("none", "rule", "nempc", "bound")}
+    runs = {c: run_scenario(RunSettings(controller=c.split("-")[0], **COMMON, **extra))
+            for c, extra in CONTROLLERS.items()}
+    return {**runs, "bound": run_scenario(RunSettings(controller="bound", **COMMON))}
 
 
-#: Windows of 2 h kept and 30 min beyond (24 and 6 intervals of 300 s): the six hours in
-#: three windows, the last one to the end, then the whole-period polish.
-WINDOWS = {"WINDOW_S": 7200.0, "OVERLAP_S": 1800.0}
+#: Windows of 1.5 h kept and 1.5 h beyond (18 intervals of 300 s each, the default's
+#: ratio): the six hours in three windows, the last one to the end, no polish (the default).
+WINDOWS = {"WINDOW_S": 5400.0, "OVERLAP_S": 5400.0}
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +55,8 @@ def windowed():
 
 def test_no_controller_earns_more_than_the_bound(league):
     nets = {c: r.kpis["net"] for c, r in league.items()}
-    for c in ("none", "rule", "nempc"):
+    assert league["nempc-day"].kpis["meta"]["mpc_horizon"].endswith("(24.0 h)")
+    for c in CONTROLLERS:
         assert nets["bound"] >= nets[c], nets
     # the solve improved on its first guess, the economic MPC's closed loop
     solved = league["bound"].result.stats["bound"]
@@ -75,30 +82,51 @@ def test_the_plant_realises_the_plan(league):
 
 
 def test_the_windowed_bound_is_a_bound_the_plant_realises(league, windowed):
-    """A period longer than a window is solved window by window, stitched and polished: its
-    played-back plan still earns more than every controller, at least its first guess and
-    the stitched plan as planned, and the plant realises what it planned."""
+    """A period longer than a window is solved window by window and stitched: its
+    played-back plan still earns more than every controller, at least its first guess as
+    planned, and the plant realises what it planned."""
     solved = windowed.result.stats["bound"]
     win = solved["windows"]
-    assert win["windows"] == 3 and (win["keep_intervals"], win["overlap_intervals"]) == (24, 6)
-    assert win["windows_iterations"] + win["polish_iterations"] == solved["iterations"]
+    assert win["windows"] == 3 and (win["keep_intervals"], win["overlap_intervals"]) == (18, 18)
+    assert (win["polish_iterations"], win["polish_status"]) == (0, "none")
+    assert win["windows_iterations"] == solved["iterations"] > 0
     assert win["stitched_violation"] <= bound.PLAN_FEASIBLE_TOL
-    assert solved["plan"] in ("solved", "best_iterate", "stitched")
+    assert solved["plan"] in ("stitched", "guide")
     assert solved["planned_net_eur"] >= max(solved["guess_planned_net_eur"],
                                             win["stitched_planned_net_eur"]) - 1e-9
     net = windowed.kpis["net"]
-    for c in ("none", "rule", "nempc"):
+    for c in CONTROLLERS:
         assert net >= league[c].kpis["net"], (c, net, league[c].kpis["net"])
     assert abs(net - solved["planned_net_eur"]) <= PLAYBACK_TOL_EUR
-    # the polish ends where the whole-period solve does, or better
-    assert net >= league["bound"].kpis["net"] - 1e-3
     plan = windowed.result.frame["plan_profit_eur"].to_numpy()[:-1]
     assert plan.sum() == pytest.approx(solved["planned_net_eur"], abs=1e-9)
 
 
+def test_a_polish_never_ends_below_the_stitched_plan():
+    """Asked for, one warm-started whole-period solve polishes the stitched windows: the plan
+    played back is at least the stitched one as planned, and its iterations are counted."""
+    from ghmpc.control.bound import solve_bound
+    from ghmpc.scenario.build import prepare_scenario
+
+    s = RunSettings(days=0.05, dt=300.0, offline=True)
+    inputs = prepare_scenario(s)
+    sol = solve_bound(inputs.model, s.economics, s.limits, s.dt, inputs.x0, inputs.series,
+                      s.n_steps, window=(4, 2), polish=50)
+    win = sol.windows
+    assert win["windows"] == 3 and 0 < win["polish_iterations"] <= 50
+    assert win["polish_status"] != "none"
+    assert sol.iterations == win["windows_iterations"] + win["polish_iterations"]
+    assert sol.plan in ("solved", "best_iterate", "stitched")
+    assert sol.planned_net >= win["stitched_planned_net_eur"] - 1e-9
+    with pytest.raises(ParameterError, match="polish"):
+        solve_bound(inputs.model, s.economics, s.limits, s.dt, inputs.x0, inputs.series,
+                    s.n_steps, window=(4, 2), polish=-1)
+
+
 def test_a_solve_cut_short_is_never_below_its_guide():
-    """Windows and polish cut to one IPOPT iteration each: the plan played back is the best
-    feasible one, at least the guide's own (its closed loop's inputs and states)."""
+    """Windows cut to one IPOPT iteration each: the plan played back is the best feasible
+    one, at least the guide's own (its closed loop's inputs and states), and the solve's
+    status is the least converged window's."""
     from ghmpc.control.bound import guide_inputs, solve_bound
     from ghmpc.scenario.build import prepare_scenario
 
@@ -110,7 +138,8 @@ def test_a_solve_cut_short_is_never_below_its_guide():
     sol = solve_bound(inputs.model, s.economics, s.limits, s.dt, inputs.x0, inputs.series, n,
                       guess_inputs=u, guess_states=states, window=(4, 2),
                       ipopt={"max_iter": 1})
-    assert sol.windows["windows"] == 3 and sol.status != "Solve_Succeeded"
+    assert sol.windows["windows"] == 3 and sol.status == "Maximum_Iterations_Exceeded"
+    assert sol.windows["polish_status"] == "none"
     assert sol.planned_net >= sol.guess_net - 1e-9
     if sol.plan == "guide":
         np.testing.assert_allclose(sol.u, u, atol=1e-9)

@@ -15,17 +15,19 @@ the whole period as its horizon and the KPIs' net as its objective:
 * the input bounds of the plant and the CO2 dosing stop, no rate limit.
 
 A period longer than a window (:data:`WINDOW_S` kept and :data:`OVERLAP_S` beyond it, 1 day
-and 6 h) is not solved from its first guess in one go (15 days at 120 s would take about
+and 1 day) is not solved from its first guess in one go (15 days at 120 s would take about
 2,500 IPOPT iterations): the windows are solved one after the other, each from the state
 the previous one planned at its start, and the kept part of each (all of the last) is
 stitched into a plan of the whole period, which is a feasible point of the whole-period
 problem (each window meets the same dynamics and bounds, and each starts where the previous
-one ended). Its multipliers are stitched too, and one whole-period solve polishes it, warm
-started with a small barrier parameter and at most :data:`POLISH_MAX_ITER` iterations. The
-plan played back is the best by planned net among the polish's result, the best feasible
-iterate the polish went through, the stitched plan and the first guess (the guide's closed
-loop), each only if it meets the constraints within :data:`PLAN_FEASIBLE_TOL`
-(:attr:`BoundSolution.plan` says which): the bound is never below its guide.
+one ended). Every kept interval is thus planned with at least a day of the future in view,
+as far as the day-ahead NMPC looks. On request (``polish``, default :data:`POLISH_MAX_ITER`,
+none) one whole-period solve polishes the stitched plan, warm started at it and its stitched
+multipliers with a small barrier parameter. The plan played back is the best by planned net
+among the polish's result, the best feasible iterate the polish went through, the stitched
+plan and the first guess (the guide's closed loop), each only if it meets the constraints
+within :data:`PLAN_FEASIBLE_TOL` (:attr:`BoundSolution.plan` says which): the bound is never
+below its guide.
 
 :class:`ClairvoyantBound` is a controller (``bound`` in :mod:`ghmpc.control.registry`): the
 closed loop hands it the plant's own series before the first step (:meth:`foresee`), it solves
@@ -78,15 +80,19 @@ MAX_ITER = 1000
 #: window: each window keeps this much of its plan [s] ...
 WINDOW_S = 86_400.0
 #: ... and plans this much beyond it [s], so that the kept day does not end as if the world
-#: did (no terminal value: without the overlap, a window's plan runs its stocks down).
-OVERLAP_S = 6 * 3600.0
-#: IPOPT's iteration cap for the whole-period polish of the stitched windows' plan.
-POLISH_MAX_ITER = 200
+#: did (no terminal value: without the overlap, a window's plan runs its stocks down). A day,
+#: the day-ahead NMPC's horizon: with 6 h that controller earned 0.37 EUR more than the
+#: bound on 15 market days (docs/control.md, "Long periods").
+OVERLAP_S = 86_400.0
+#: IPOPT's iteration cap for the whole-period polish of the stitched windows' plan; 0: no
+#: polish. With a day's overlap the stitched plan is at the polished optimum or above it on 3
+#: days, and a polish of 15 days ran to its cap of 200 iterations (940 s CPU) without a
+#: better plan.
+POLISH_MAX_ITER = 0
 #: The polish's IPOPT options: warm started at the stitched plan and its multipliers with a
 #: small barrier parameter (3 days of the market default: 43 iterations to the whole-period
 #: optimum, against 132 from the stitched plan cold and 87 from the guide cold).
 POLISH_IPOPT: dict[str, Any] = {
-    "max_iter": POLISH_MAX_ITER,
     "extra": {"warm_start_init_point": "yes", "mu_init": 1e-4,
               "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6,
               "warm_start_slack_bound_push": 1e-6}}
@@ -104,9 +110,9 @@ HOW_A_BOUND = (
     "A causal controller on the same plant, input grid (one input per interval of dt, held "
     "over it) and input bounds earns at most the clairvoyant optimum of the whole period. "
     "This plan is one feasible input sequence of that problem: a local optimum, found by "
-    "IPOPT, of a nonconvex NLP whose dynamics are the Radau collocation of the plant's ODE "
-    "(or, where the whole-period solve does not end better, the stitched windows' plan or "
-    "the initial guess: played_back). "
+    "IPOPT (for a long period window by window, stitched), of a nonconvex NLP whose "
+    "dynamics are the Radau collocation of the plant's ODE (or the initial guess, where "
+    "that is better: played_back). "
     "Played back to the plant, its realised net is therefore at most the optimum: an "
     "estimate of the bound from below. A controller whose net exceeded it would show that "
     "the optimum found is not the global one.")
@@ -116,8 +122,8 @@ WINDOWED = (
     "from the state the previous one planned at its start and started from the previous "
     "window's plan over the overlap and the initial guess after it; their kept parts "
     "stitched into a feasible point of the whole-period problem (stitched_planned_net_eur), "
-    "with their multipliers, and polished by one warm-started whole-period IPOPT solve of "
-    "at most POLISH_MAX_ITER iterations (polish_status, polish_iterations)")
+    "with their multipliers, and, if polish_iterations is above 0, polished by one "
+    "warm-started whole-period IPOPT solve of at most that many iterations (polish_status)")
 #: What the played-back plan can be, for bound.json.
 PLANS = ("the best by planned net of those that meet the constraints within "
          f"{PLAN_FEASIBLE_TOL:g}: solved (the last solve's result), best_iterate (the best "
@@ -489,7 +495,8 @@ def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt
                 ipopt: dict[str, object] | None = None,
                 guess_inputs: np.ndarray | None = None,
                 guess_states: np.ndarray | None = None,
-                window: tuple[int, int] | None = None) -> BoundSolution:
+                window: tuple[int, int] | None = None,
+                polish: int | None = None) -> BoundSolution:
     """The clairvoyant plan of ``n`` intervals of ``dt`` from the physical state ``x0`` over
     the first ``n + 1`` rows of ``series`` (see the module docstring); ``ipopt``: further
     IPOPT options by name; ``guess_inputs``: the (n, n_u) inputs [%] of a plan to start from
@@ -498,8 +505,9 @@ def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt
     constraints are not finite is replaced by that.
 
     ``window``: the intervals each window keeps and plans beyond them (default
-    :func:`window_intervals`); a period longer than both is solved window by window,
-    stitched and polished (module docstring). The plan played back is the best by planned
+    :func:`window_intervals`); a period longer than both is solved window by window and
+    stitched, then polished by at most ``polish`` whole-period iterations (default
+    :data:`POLISH_MAX_ITER`; 0: none) (module docstring). The plan played back is the best by planned
     net of the solve, the stitched windows' and the guess (which must come from a plant's
     trajectory); :attr:`BoundSolution.plan` says which."""
     n = check_intervals(n)
@@ -509,12 +517,16 @@ def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt
     if keep < 1 or overlap < 1:
         raise ParameterError("bound window", window, "at least one interval kept and one "
                              "of overlap")
+    polish = POLISH_MAX_ITER if polish is None else int(polish)
+    if polish < 0:
+        raise ParameterError("bound polish iterations", polish, "0 (none) or more")
     t0 = time.perf_counter()
     st = bound_settings(dt, jit)
     windowed = n > keep + overlap
     # a windowed period's whole-period solve polishes the stitched plan: warm started, a
     # small barrier, a bounded number of iterations
-    backend = _ipopt(st, verbose, ipopt, **(POLISH_IPOPT if windowed else {}))
+    backend = _ipopt(st, verbose, ipopt,
+                     **({**POLISH_IPOPT, "max_iter": polish} if windowed else {}))
     whole = _problem(model, economics, limits, st, n, backend)
     ocp, lay = whole.ocp, whole.ocp.layout
     v_prev = np.zeros(model.n_u) if u_prev is None else np.asarray(u_prev, float)
@@ -546,26 +558,33 @@ def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt
                 windows=windows)
         start, lam_x, lam_g = stitched["w"], stitched["lam_x"], stitched["lam_g"]
         windows["stitched_planned_net_eur"] = float(_plan_terms(ocp, start, D, S).sum())
-    res = whole.solve(z0, D, S, v_prev, start, lam_x, lam_g)
+    if windowed and not polish:  # the stitched plan as it is
+        res = {"w": start, "status": windows["window_status"], "iterations": 0,
+               "wall_s": 0.0, "cpu_s": 0.0, "violation": windows["stitched_violation"],
+               "best": None, "f": -windows["stitched_planned_net_eur"]}
+    else:
+        res = whole.solve(z0, D, S, v_prev, start, lam_x, lam_g)
     res["wall_s"] += windows.get("windows_wall_s", 0.0)
     res["cpu_s"] += windows.get("windows_cpu_s", 0.0)
     if windowed:
-        windows.update(polish_iterations=res["iterations"], polish_status=res["status"])
+        windows.update(polish_iterations=res["iterations"],
+                       polish_status=res["status"] if polish else "none")
         res["iterations"] += windows["windows_iterations"]
     # the plan played back: the best feasible one by planned net
-    candidates = {"solved": (res["w"], res["violation"])}
+    own = "stitched" if windowed and not polish else "solved"
+    candidates = {own: (res["w"], res["violation"])}
     if res["best"] is not None and res["status"] != "Solve_Succeeded":
         candidates["best_iterate"] = (res["best"][0], res["best"][2])
         if windowed:
             windows["polish_best_iterate"] = res["best"][3]
-    if windowed:
+    if windowed and polish:
         candidates["stitched"] = (start, windows["stitched_violation"])
     if guess_inputs is not None and guess_states is not None:
         candidates["guide"] = (guide, 0.0)
     nets = {name: float(_plan_terms(ocp, w, D, S).sum())
             for name, (w, viol) in candidates.items() if viol <= PLAN_FEASIBLE_TOL}
-    plan = max(nets, key=lambda name: nets[name]) if nets else "solved"
-    if plan != "solved":
+    plan = max(nets, key=lambda name: nets[name]) if nets else own
+    if plan != own:
         log.info("bound: the %s plan (planned net %.2f EUR) is played back, not the "
                  "solve's (%s, planned net %.2f EUR)", plan, nets[plan], res["status"],
                  -res["f"])
@@ -648,8 +667,14 @@ def _stitch(model: GreenhouseModel, economics: Economics, limits: Limits, st: MP
             lam_x_all[n * blk:] = res["lam_x"][m * blk:]
         prev, s = w, s + kept
     record["stitched_violation"] = worst
+    # the windows' status: the least converged of them
+    record["window_status"] = max(record["window_statuses"], key=_status_rank, default="")
     return {"w": w_all, "lam_x": lam_x_all, "lam_g": lam_g_all, "status": status,
             "record": record}
+
+
+def _status_rank(status: str) -> int:
+    return {"Solve_Succeeded": 0, "Solved_To_Acceptable_Level": 1}.get(status, 2)
 
 
 def guide_inputs(model: GreenhouseModel, economics: Economics, limits: Limits, dt: float,
