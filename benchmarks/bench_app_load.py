@@ -13,13 +13,17 @@ chromium, ``/usr/bin/chromium``): each opens the page, presses Run and waits unt
 run is queued or running, closes its tab, and opens the session's address (``?session=``)
 again when the run is done on disk (its ``status.json`` in the server's data folder), waiting
 until the Results tab draws the paper's KPI table and a chart. The bench process and the
-browsers run at nice 10, below the server (whose runs are niced by the app itself).
+sessions' browser run at nice 10, below the server (whose runs are niced by the app itself,
+also to 10).
 
-While runs wait in the queue, a probe session in chromium that runs nothing measures a page
-interaction (the house length changed; the derived floor area redrawn), and HTTP GETs time
+While runs wait in the queue, a probe session that runs nothing, in a chromium of its own at
+nice 5 (below the server, above the runs: a student's browser draws on its own machine),
+measures a page interaction (the house length changed; the derived floor area redrawn), a
+light probe session the same change as the server answers it, and HTTP GETs time
 Streamlit's health endpoint (``/_stcore/health``) and the page. The CPU seconds of the server
 process, of its worker processes and of the clients (the bench process with the light
-sessions, the browsers) are recorded apart. The server's peak memory is its own peak RSS
+sessions, the browsers) are recorded apart, with the machine's CPU time by kind over the same
+span (/proc/stat: idle and stolen time included). The server's peak memory is its own peak RSS
 (VmHWM) and the peak RSS of its worker processes (psutil). Each run's own wall and CPU
 seconds in its worker are recorded by a worker preload (``benchmarks/app_load_worker.py``).
 Writes ``benchmarks/results/app_load.json``.
@@ -73,8 +77,13 @@ HERE = Path(__file__).resolve().parent
 OUT = HERE / "results" / "app_load.json"
 #: The file of the runs on a dask scheduler (``--scheduler-workers``), one entry a worker count.
 SCHEDULER_OUT = HERE / "results" / "app_load_scheduler.json"
-#: The nice value of the bench's clients (this process, its browsers): below the server.
+#: The nice value of the bench's clients (this process, the sessions' browser): below the
+#: server.
 BROWSER_NICE = 10
+#: The nice value of the probe's own browser: below the server, above the runs. A student's
+#: browser draws on a machine of its own; here it shares two cores with the workers, and at
+#: their nice value its drawing would wait on the runs, which no student's page does.
+PROBE_NICE = 5
 #: The nice value of the bench's dask scheduler and workers: that of the app's own workers
 #: (``GHMPC_APP_NICE``'s default), below the server.
 CLUSTER_NICE = 10
@@ -136,6 +145,9 @@ class Monitor(threading.Thread):
         self.page_s: list[float] = []
         self.queue_peak = 0
         self.states: dict[str, int] = {}
+        #: the ``--user-data-dir=`` arguments of the probe's browser's processes
+        self.probe_dirs: set[str] = set()
+        self.proc_stat: list[tuple[float, list[int]]] = []
         self.opener = urllib.request.build_opener(urllib.request.ProxyHandler({}))
 
     def statuses(self) -> dict[Path, dict[str, Any]]:
@@ -178,6 +190,7 @@ class Monitor(threading.Thread):
                 pass
             self._renice_browsers()
             self.loads.append(os.getloadavg()[0])
+            self.proc_stat.append((time.time(), _proc_stat()))
             states: dict[str, int] = {}
             for st in self.statuses().values():
                 states[st.get("status", "?")] = states.get(st.get("status", "?"), 0) + 1
@@ -192,15 +205,28 @@ class Monitor(threading.Thread):
 
     def _renice_browsers(self) -> None:
         """Chromium, run as root, raises some of its processes' priority itself (its GPU
-        process to -8): every chromium process of this bench is set to nice 10 again."""
-        import psutil
-
-        for kid in psutil.Process().children(recursive=True):
+        process to -8): every chromium process of this bench is set to its browser's nice
+        value again (:data:`PROBE_NICE` for the probe's, :data:`BROWSER_NICE` else)."""
+        for kid, cmd in chromium_processes():
+            want = PROBE_NICE if any(d in cmd for d in self.probe_dirs) else BROWSER_NICE
             try:
-                if "chromium" in " ".join(kid.cmdline()) and kid.nice() < BROWSER_NICE:
-                    kid.nice(BROWSER_NICE)
-            except (psutil.Error, OSError):
+                if kid.nice() != want:
+                    kid.nice(want)
+            except (OSError, Exception):  # psutil.Error, or no right to raise a priority
                 continue
+
+    def machine_cpu_s(self, t0: float, t1: float) -> dict[str, float] | None:
+        """The machine's CPU seconds by kind (/proc/stat) between the samples nearest to
+        ``t0`` and ``t1``: where the cores' time went, the idle and stolen time included."""
+        inside = [row for row in self.proc_stat if t0 <= row[0] <= t1]
+        if len(inside) < 2 or not inside[0][1]:
+            return None
+        tick = os.sysconf("SC_CLK_TCK")
+        names = ("user", "nice", "system", "idle", "iowait", "irq", "softirq", "steal")
+        first, last = inside[0][1], inside[-1][1]
+        out = {n: (b - a) / tick for n, a, b in zip(names, first, last, strict=False)}
+        out["wall_s"] = inside[-1][0] - inside[0][0]
+        return {k: round(v, 1) for k, v in out.items()}
 
     def vm_hwm_mb(self) -> float | None:
         try:
@@ -210,6 +236,36 @@ class Monitor(threading.Thread):
         except OSError:
             return None
         return None
+
+
+def _proc_stat() -> list[int]:
+    """The machine's cumulative CPU ticks by kind (/proc/stat's first line), or []."""
+    try:
+        with open("/proc/stat", encoding="ascii") as f:
+            return [int(v) for v in f.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return []
+
+
+def chromium_processes() -> list[tuple[Any, str]]:
+    """This bench's chromium processes with their command lines."""
+    import psutil
+
+    out = []
+    for kid in psutil.Process().children(recursive=True):
+        try:
+            cmd = " ".join(kid.cmdline())
+        except psutil.Error:
+            continue
+        if "chromium" in cmd:
+            out.append((kid, cmd))
+    return out
+
+
+def _user_data_dirs() -> set[str]:
+    """The ``--user-data-dir=`` arguments of this bench's chromium processes."""
+    return {part for _, cmd in chromium_processes() for part in cmd.split()
+            if part.startswith("--user-data-dir=")}
 
 
 async def _submit(browser: Any, url: str, gate: asyncio.Semaphore, i: int) -> dict[str, Any]:
@@ -369,13 +425,19 @@ async def drive(url: str, sessions: int, browsers: int, monitor: Monitor,
     from playwright.async_api import async_playwright
 
     async with async_playwright() as pw:
+        # the probe's browser first, on its own (its processes at PROBE_NICE), then the
+        # sessions' browser
+        before = _user_data_dirs()
+        probe_browser = await pw.chromium.launch(executable_path=CHROMIUM, headless=True,
+                                                 args=CHROMIUM_ARGS)
+        monitor.probe_dirs = _user_data_dirs() - before
         browser = await pw.chromium.launch(executable_path=CHROMIUM, headless=True,
                                            args=CHROMIUM_ARGS)
         gate = asyncio.Semaphore(max(1, browsers))
         done = asyncio.Event()
         interactions: list[float] = []
         served: list[float] = []
-        probe = asyncio.create_task(_probe(browser, url, monitor, done, interactions))
+        probe = asyncio.create_task(_probe(probe_browser, url, monitor, done, interactions))
         light_probe = asyncio.create_task(_light_probe(url, monitor, done, served))
         start, opened = asyncio.Event(), []
         lights = [asyncio.create_task(_light(url, i, opened, start))
@@ -424,6 +486,7 @@ async def drive(url: str, sessions: int, browsers: int, monitor: Monitor,
             else:
                 task.cancel()
         await browser.close()
+        await probe_browser.close()
     light_ok = [r for r in light_out if isinstance(r, dict)]
     light_errors = [f"{type(r).__name__}: {r}" for r in light_out if not isinstance(r, dict)]
     clicks = [s["t_click"] for s in ok] + [r["t_click"] for r in light_ok]
@@ -682,6 +745,7 @@ def bench(sessions: int, workers: int, browsers: int, max_minutes: float,
         cpu0, own0 = _cpu(groups), os.times()
         t0 = time.time()
         out = asyncio.run(drive(url, sessions, browsers, monitor, t0 + max_minutes * 60))
+        t1 = time.time()
         cpu1, own1 = _cpu(groups), os.times()  # the server and the cluster are not reaped
         # yet: only the browsers' processes are in this process's children's times
         monitor.stop.set()
@@ -707,8 +771,8 @@ def bench(sessions: int, workers: int, browsers: int, max_minutes: float,
                   "each open from its click until the page shows its results; the browser "
                   "sessions (Playwright on /usr/bin/chromium) press Run, close the tab and open "
                   "the session's address again when the run is done on disk; a chromium probe "
-                  "session times a page interaction while runs are queued; HTTP GETs time "
-                  "/_stcore/health and / meanwhile; clients at nice 10",
+                  "session in a browser of its own times a page interaction while runs are queued; "
+                  "HTTP GETs time /_stcore/health and / meanwhile; nice values in `nice`",
         "scenario": {"controller": "nempc", "days": 1.0, "dt_s": 120.0, "horizon": 30,
                      "steps": 720, "weather": "offline default",
                      "jit": "the app's default: compiled when a C compiler exists"},
@@ -719,6 +783,12 @@ def bench(sessions: int, workers: int, browsers: int, max_minutes: float,
         "light_sessions": out["light_sessions"],
         # from the first session opened to the last results drawn
         "cpu_s": {k: round(v, 2) for k, v in cpu_s.items()},
+        # the machine's cores over the same span (/proc/stat): what the groups above do not
+        # name went to other processes, idle or stolen time
+        "machine_cpu_s": monitor.machine_cpu_s(t0, t1),
+        "nice": {"server": 0, "runs": CLUSTER_NICE, "light_clients_and_bench": BROWSER_NICE,
+                 "session_browser": BROWSER_NICE,
+                 "probe_browser": PROBE_NICE if monitor.probe_dirs else BROWSER_NICE},
         # each run's own figures in its worker (benchmarks/app_load_worker.py)
         "run_cpu_s": _summary([float(r["cpu_s"]) for r in runs]),
         "run_cpu_total_s": round(sum(float(r["cpu_s"]) for r in runs), 2),

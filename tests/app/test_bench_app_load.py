@@ -180,3 +180,48 @@ def _in_group(proc, pgid: int) -> bool:
         return os.getpgid(proc.pid) == pgid
     except OSError:
         return False
+
+
+def test_the_machine_cpu_is_the_proc_stat_difference_over_the_span(bench):
+    """The machine's CPU seconds by kind between the samples inside the span: what the
+    bench's process groups leave unnamed (idle, stolen, other processes') is seen."""
+    import types
+
+    tick = os.sysconf("SC_CLK_TCK")
+    monitor = types.SimpleNamespace(proc_stat=[
+        (99.0, [0] * 8),  # before the span: not used
+        (100.0, [10, 0, 5, 50, 0, 0, 0, 0]),
+        (110.0, [10 + 15 * tick, 2 * tick, 5 + tick, 50 + 2 * tick, 0, 0, 0, 0]),
+        (200.0, [10 ** 9] * 8)])  # after the span: not used
+    out = bench.Monitor.machine_cpu_s(monitor, 100.0, 150.0)
+    assert out == {"user": 15.0, "nice": 2.0, "system": 1.0, "idle": 2.0, "iowait": 0.0,
+                   "irq": 0.0, "softirq": 0.0, "steal": 0.0, "wall_s": 10.0}
+    assert bench.Monitor.machine_cpu_s(monitor, 300.0, 400.0) is None
+    assert bench._proc_stat()[:4] and all(v >= 0 for v in bench._proc_stat())
+
+
+def test_the_probes_browser_runs_above_the_runs_and_the_sessions_browser_with_them(
+        bench, monkeypatch):
+    """The probe's chromium processes (found by their profile folder) are set to PROBE_NICE,
+    every other chromium process of the bench to BROWSER_NICE; both below the server."""
+    import types
+
+    class Proc:
+        def __init__(self, nice):
+            self.value = nice
+
+        def nice(self, value=None):
+            if value is None:
+                return self.value
+            self.value = value
+
+    probe, session, raised = Proc(10), Proc(10), Proc(-8)
+    procs = [(probe, "chromium --type=renderer --user-data-dir=/tmp/probe-1"),
+             (session, "chromium --type=renderer --user-data-dir=/tmp/sessions-2"),
+             (raised, "chromium --type=gpu-process --user-data-dir=/tmp/sessions-2")]
+    monitor = types.SimpleNamespace(probe_dirs={"--user-data-dir=/tmp/probe-1"})
+    monkeypatch.setattr(bench, "chromium_processes", lambda: procs)
+    bench.Monitor._renice_browsers(monitor)
+    assert (probe.value, session.value, raised.value) == (bench.PROBE_NICE,
+                                                          bench.BROWSER_NICE, bench.BROWSER_NICE)
+    assert 0 < bench.PROBE_NICE < bench.CLUSTER_NICE <= bench.BROWSER_NICE
