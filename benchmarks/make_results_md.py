@@ -272,6 +272,11 @@ def app_load_tables(d: Json) -> list[Table]:
         tables.append(("CPU seconds from the first session to the last results",
                        ["processes", "CPU-s"],
                        [[k.replace("_", " "), fmt(v, ".1f")] for k, v in cpu.items()]))
+    machine = d.get("machine_cpu_s") or {}
+    if machine:
+        tables.append(("The machine's cores over the same span (/proc/stat)",
+                       ["kind", "CPU-s"],
+                       [[k.replace("_", " "), fmt(v, ".1f")] for k, v in machine.items()]))
     return tables
 
 
@@ -447,7 +452,12 @@ def bound_tables(d: Json) -> list[Table]:
     solve, nets = [], []
     for r in periods:
         b = r.get("bound") or {}
-        solve.append([fmt(r.get("days"), "g"), fmt(r.get("intervals"), ",.0f"),
+        win = b.get("windows") or {}
+        how = (f"{win['windows']} windows ({win.get('keep_intervals')} + "
+               f"{win.get('overlap_intervals')}), polish {win.get('polish_status', '–')}"
+               if win.get("windows") else "one solve")
+        solve.append([fmt(r.get("days"), "g"), str(r.get("economics", "–")),
+                      fmt(r.get("intervals"), ",.0f"), how, str(b.get("plan", "–")),
                       str(b.get("solver_status", "–")), fmt(b.get("iterations"), ".0f"),
                       fmt(b.get("solve_wall_s")), fmt(b.get("solve_cpu_s")),
                       fmt(b.get("peak_rss_mb"), ",.0f"), fmt(b.get("variables"), ",.0f"),
@@ -457,7 +467,8 @@ def bound_tables(d: Json) -> list[Table]:
         nets.append([fmt(r.get("days"), "g"), str(r.get("economics", "–")),
                      *(fmt(net.get(c), ",.2f") for c in ("none", "rule", "nempc", "bound")),
                      *(pct(share.get(c)) for c in ("rule", "nempc"))])
-    return [("The solve", ["days", "intervals", "status", "iterations", "wall [s]", "CPU [s]",
+    return [("The solve", ["days", "economics", "intervals", "solved as", "played back",
+                           "status", "iterations", "wall [s]", "CPU [s]",
                            "peak memory [MB]", "variables", "realised − planned [EUR]",
                            "measured"], solve),
             ("Net of each controller and share of the bound's gain over none",
