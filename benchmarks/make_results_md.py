@@ -507,6 +507,16 @@ def horizon_tables(d: Json) -> list[Table]:
               "p95 step [ms]", "converged"], cost)]
 
 
+def sqp_limits_tables(d: Json) -> list[Table]:
+    rows = [[name, fmt(v.get("median_ms")), pct(v.get("one_iteration_share")),
+             str(v.get("ipopt_handovers", "–")),
+             ", ".join(f"{k}: {n}" for k, n in (v.get("iterations_histogram") or {}).items())]
+            for name, v in (d.get("variants") or {}).items()]
+    return [("The fast path's steps by preset field",
+             ["variant", "median step [ms]", "steps in one SQP iteration",
+              "handed to IPOPT", "SQP iterations: steps"], rows)]
+
+
 def generic_tables(d: Json) -> list[Table]:
     rows = [[f"`{k}`", fmt(v, ".4g") if isinstance(v, int | float) else str(v)]
             for k, v in d.items() if isinstance(v, int | float | str | bool) and k != "machine"]
@@ -524,6 +534,12 @@ SECTIONS: dict[str, Section] = {
         "the fast path (`fast*`: structured SQP with HPIPM, the default), IPOPT (`ref*`) and "
         "the fast path on casadi's generic BLASFEO (`*_generic`), all in one invocation.",
         mpc_tables),
+    "sqp_limits": Section(
+        "Which preset field slows the fast path", f"{_PY} benchmarks/bench_sqp_limits.py",
+        "The fast path of `mpc.json`'s `fast30` over the first 80 steps under the market and "
+        "the paper preset, each one's economics with the other's limits, and the market preset "
+        "with one limit field at the paper's value: median step, SQP iterations, hand-overs "
+        "to IPOPT.", sqp_limits_tables),
     "runs": Section(
         "Whole commands", f"{_PY} benchmarks/bench_runs.py --skip-cold --fifteen-days",
         "Wall time of `ghmpc run` (1 and 15 days) and of `make run`'s league, each run as a "

@@ -1,0 +1,87 @@
+"""Which preset field costs the fast path its one-iteration steps (docs/control.md, "One MPC
+step"): the economic MPC of ``bench_mpc.py``'s ``fast30`` (default greenhouse, 50 g/m²
+seedlings, dt = 120 s, N = 30, the offline default weather, a flat 0.0612 EUR/kWh) over the
+first ``--steps`` steps, under the market preset, the paper preset, each preset's economics
+with the other's limits, and the market preset with one of its limit fields at the paper's
+value. Recorded per variant: the median step time, the histogram of SQP iterations (the first
+step left out) and the steps handed to IPOPT.
+
+Run: .venv/bin/python benchmarks/bench_sqp_limits.py [--steps 80]
+Writes benchmarks/results/sqp_limits.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections import Counter
+from dataclasses import fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from machine import machine_info  # benchmarks/ is the script's folder
+
+from ghmpc.control.base import Economics, Forecast, Limits
+from ghmpc.control.nmpc.controller import EconomicMPC
+from ghmpc.control.nmpc.settings import MPCSettings
+from ghmpc.model import GreenhouseModel
+from ghmpc.scenario.weather import DEFAULT_START, prepare_weather
+from ghmpc.sim.openloop import initial_state
+from ghmpc.sim.simulator import PlantSimulator
+
+OUT = Path(__file__).parent / "results" / "sqp_limits.json"
+DT, N = 120.0, 30
+
+
+def variants() -> dict[str, tuple[Economics, Limits]]:
+    mk, pk = Economics.of_preset("market"), Economics.of_preset("paper")
+    lm, lp = Limits.of_preset("market"), Limits.of_preset("paper")
+    out = {"market": (mk, lm), "paper": (pk, lp), "market economics, paper limits": (mk, lp),
+           "paper economics, market limits": (pk, lm)}
+    for f in fields(Limits):
+        if getattr(lm, f.name) != getattr(lp, f.name):
+            out[f"market, paper {f.name}"] = (mk, replace(lm, **{f.name: getattr(lp, f.name)}))
+    return out
+
+
+def run(economics: Economics, limits: Limits, steps: int) -> dict[str, Any]:
+    model = GreenhouseModel()
+    w = prepare_weather(model, DEFAULT_START, steps + N + 1, DT)
+    D = w.matrix()
+    x = initial_state(model, w, np.zeros(4), DT)
+    mpc = EconomicMPC(model, MPCSettings(dt=DT, horizon=N), economics=economics, limits=limits)
+    sim = PlantSimulator(model, DT, rtol=1e-7, atol=1e-7)
+    mpc.reset(x, np.zeros(4))
+    times, iterations, handed = [], [], 0
+    for k in range(steps):
+        fc = Forecast(D[k: k + N + 1], np.full(N + 1, 0.0612), np.full(N + 1, 200.0))
+        t0 = time.perf_counter()
+        dec = mpc.decide(k, x, fc)
+        times.append(time.perf_counter() - t0)
+        iterations.append(int(dec.iterations))
+        handed += k > 0 and "IPOPT after SQP" in dec.status
+        x = sim.step(x, dec.u, D[k])
+    hist = Counter(iterations[1:])
+    return {"median_ms": 1e3 * float(np.median(times[1:])),
+            "iterations_histogram": {str(k): hist[k] for k in sorted(hist)},
+            "one_iteration_share": hist[1] / max(1, steps - 1),
+            "ipopt_handovers": int(handed), "steps": steps}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--steps", type=int, default=80)
+    args = ap.parse_args()
+    out: dict[str, Any] = {"variants": {}}
+    for name, (econ, lim) in variants().items():
+        out["variants"][name] = row = run(econ, lim, args.steps)
+        print(f"{name:40s} {row['median_ms']:6.1f} ms  {row['iterations_histogram']}  "
+              f"IPOPT {row['ipopt_handovers']}", flush=True)
+    out["machine"] = machine_info()
+    OUT.write_text(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
