@@ -454,9 +454,11 @@ class _Problem:
 
 
 def _problem(model: GreenhouseModel, economics: Economics, limits: Limits,
-             st: MPCSettings, n: int, backend: IpoptOptions) -> _Problem:
+             st: MPCSettings, n: int, backend: IpoptOptions | None) -> _Problem:
     """The bound's NLP over ``n`` intervals and its IPOPT instance (``backend``), whose
-    iterations a signal stops (:mod:`ghmpc.interrupt`) and a long solve logs."""
+    iterations a signal stops (:mod:`ghmpc.interrupt`) and a long solve logs; no instance
+    without ``backend`` (a windowed period's whole problem that is not polished: it prices
+    and reads plans only)."""
     lower, upper = model.input_bounds
     u_min, u_max = tuple(lower), tuple(100.0 for _ in upper)
     ocp = economic_ocp(model, st, bound_economics(economics), limits, u_min, u_max,
@@ -467,8 +469,8 @@ def _problem(model: GreenhouseModel, economics: Economics, limits: Limits,
     # a signal stops the solve at IPOPT's next iteration, and the closed loop then stops the
     # run (ghmpc.interrupt): a long solve is not waited for
     stop = _BestIterate(ocp.layout.size, ocp.ng, ocp.params.size)
-    solver = nlpsol("bound", nlp, {"print_time": False, "iteration_callback": stop, **opts},
-                    backend)
+    solver = None if backend is None else nlpsol(
+        "bound", nlp, {"print_time": False, "iteration_callback": stop, **opts}, backend)
     return _Problem(ocp, solver, how, u_min, u_max, stop)
 
 
@@ -525,8 +527,8 @@ def solve_bound(model: GreenhouseModel, economics: Economics, limits: Limits, dt
     windowed = n > keep + overlap
     # a windowed period's whole-period solve polishes the stitched plan: warm started, a
     # small barrier, a bounded number of iterations
-    backend = _ipopt(st, verbose, ipopt,
-                     **({**POLISH_IPOPT, "max_iter": polish} if windowed else {}))
+    backend = None if windowed and not polish else _ipopt(
+        st, verbose, ipopt, **({**POLISH_IPOPT, "max_iter": polish} if windowed else {}))
     whole = _problem(model, economics, limits, st, n, backend)
     ocp, lay = whole.ocp, whole.ocp.layout
     v_prev = np.zeros(model.n_u) if u_prev is None else np.asarray(u_prev, float)
