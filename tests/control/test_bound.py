@@ -12,7 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from ghmpc.cli import app
-from ghmpc.control import bound
+from ghmpc.control import bound, registry
 from ghmpc.control.bound import MAX_INTERVALS
 from ghmpc.control.report import SHARE_LABEL, bound_shares
 from ghmpc.errors import ParameterError
@@ -29,13 +29,14 @@ SHORT = ["--days", "0.05", "--dt", "300", "--offline"]
 
 
 #: The league's controllers besides the bound, by league name: the day-ahead NMPC too.
-CONTROLLERS = {"none": {}, "rule": {}, "nempc": {}, "nempc-day": {"horizon_hours": 24.0}}
+CONTROLLERS = ("none", "rule", "nempc", "nempc-day")
 
 
 @pytest.fixture(scope="module")
 def league():
-    runs = {c: run_scenario(RunSettings(controller=c.split("-")[0], **COMMON, **extra))
-            for c, extra in CONTROLLERS.items()}
+    names = registry.league_names()  # a league column: a controller and its settings
+    runs = {c: run_scenario(RunSettings(controller=names[c][0], **COMMON, **names[c][1]))
+            for c in CONTROLLERS}
     return {**runs, "bound": run_scenario(RunSettings(controller="bound", **COMMON))}
 
 
