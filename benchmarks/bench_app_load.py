@@ -212,7 +212,7 @@ class Monitor(threading.Thread):
             try:
                 if kid.nice() != want:
                     kid.nice(want)
-            except (OSError, Exception):  # psutil.Error, or no right to raise a priority
+            except Exception:  # noqa: BLE001 - psutil.Error, or no right to raise a priority
                 continue
 
     def machine_cpu_s(self, t0: float, t1: float) -> dict[str, float] | None:
@@ -387,17 +387,6 @@ def _cpu(groups: dict[str, list[tuple[int, str]]]) -> dict[str, float]:
             total += t.user + t.system
         out[group] = total
     return out
-
-
-def _browser_cpu(since: float) -> float:
-    import psutil
-
-    total = 0.0
-    for proc in psutil.process_iter(["cmdline", "cpu_times", "create_time"]):
-        cmd = " ".join(proc.info["cmdline"] or [])
-        if "chromium" in cmd and proc.info["cpu_times"] and (proc.info["create_time"] or 0) >= since:
-            total += proc.info["cpu_times"].user + proc.info["cpu_times"].system
-    return total
 
 
 async def _light_probe(url: str, monitor: Monitor, done: asyncio.Event,
