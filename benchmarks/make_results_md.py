@@ -517,6 +517,18 @@ def sqp_limits_tables(d: Json) -> list[Table]:
               "handed to IPOPT", "SQP iterations: steps"], rows)]
 
 
+def app_draw_tables(d: Json) -> list[Table]:
+    what = {"length_flat": "house length, flat views (default)",
+            "length_3d": "house length, 3-D view", "lettuce_price": "layer 4 lettuce price"}
+    rows = [[what.get(name, name), fmt(v.get("median_s"), ".2f"), fmt(v.get("p95_s"), ".2f"),
+             fmt(v.get("first_s"), ".2f")]
+            for name, v in (d.get("interactions") or {}).items()]
+    return [(f"Widget change to its answer on the page, {d.get('changes', '–')} changes each "
+             f"(the first left out of median and p95), browser at nice "
+             f"{d.get('browser_nice', '–')}",
+             ["interaction", "median [s]", "p95 [s]", "first [s]"], rows)]
+
+
 def generic_tables(d: Json) -> list[Table]:
     rows = [[f"`{k}`", fmt(v, ".4g") if isinstance(v, int | float) else str(v)]
             for k, v in d.items() if isinstance(v, int | float | str | bool) and k != "machine"]
@@ -551,6 +563,12 @@ SECTIONS: dict[str, Section] = {
         "on Run to the plotted results, from the run on disk to its results drawn, and the web "
         "server's CPU seconds per widget change and per results draw (net of its idle CPU).",
         app_tables),
+    "app_draw": Section(
+        "A page interaction in the browser", f"PYTHONPATH=src {_PY} benchmarks/bench_app_draw.py",
+        "One headless chromium against `ghmpc app` on a quiet machine, no run queued: the wall "
+        "time from a widget change to its answer drawn, the house in its flat views and in "
+        "3-D (drawn in software without a graphics card), and a change that redraws no "
+        "figure.", app_draw_tables),
     "app_load": Section(
         "The app under load", f"{_PY} benchmarks/bench_app_load.py",
         "N sessions each start the default 1-day run on one app server with 2 workers: "

@@ -447,6 +447,34 @@ def test_house_figure_closed_outline_and_compass(shape):
     assert math.degrees(math.atan2(front.x[0], front.y[0])) % 360 == pytest.approx(30.0)
 
 
+def _shoelace(xs, ys):
+    return 0.5 * abs(sum(x0 * y1 - x1 * y0 for x0, y0, x1, y1
+                         in zip(xs, ys, list(xs[1:]) + [xs[0]], list(ys[1:]) + [ys[0]],
+                                strict=True)))
+
+
+@pytest.mark.parametrize("shape", ["gable", "lean_to", "flat", "tunnel"])
+@pytest.mark.parametrize("azimuth", [0.0, 30.0, 215.0])
+def test_house_plan_figure_true_scale_and_orientation(shape, azimuth):
+    geo = layers.build_geometry(shape, 20, 8, 3, 25, azimuth)
+    fig = charts.house_plan_figure(geo)
+    assert all(tr.type == "scatter" for tr in fig.data)  # flat SVG traces only
+    floor = next(tr for tr in fig.data if tr.name == "floor")
+    assert _shoelace(floor.x[:-1], floor.y[:-1]) == pytest.approx(geo.floor_area, rel=1e-9)
+    section = next(tr for tr in fig.data if tr.name == "cross-section")
+    assert _shoelace(section.x[:-1], section.y[:-1]) == pytest.approx(geo.cross_section,
+                                                                      rel=1e-9)
+    assert max(section.y) == pytest.approx(geo.ridge_height)
+    front = next(tr for tr in fig.data if tr.name == "front")
+    assert math.degrees(math.atan2(front.x[0], front.y[0])) % 360 == pytest.approx(azimuth % 360)
+    labels = {t for tr in fig.data if tr.mode == "text" for t in tr.text}
+    assert {"N", "E", "S", "W"} <= labels
+    # the north arrow points up the plan, and both views keep true scale
+    north = [a for a in fig.layout.annotations if a.arrowcolor == "#c1121f"]
+    assert len(north) == 1 and north[0].x == 0.0 and north[0].y > 0
+    assert fig.layout.yaxis.scaleanchor == "x" and fig.layout.yaxis2.scaleanchor == "x2"
+
+
 def test_charts_draw_times_as_utc_datetimes_without_a_zone():
     times = pd.date_range("2024-10-11", periods=3, freq="h", tz="Europe/Amsterdam")
     drawn = charts.plot_times(times)

@@ -60,7 +60,19 @@ def test_structure_every_shape(at):
         surfaces = at.dataframe[0].value
         assert len(surfaces) == n_surfaces, shape
         assert {"tilt [°]", "azimuth [°]", "area [m²]"} <= set(surfaces.columns)
-        assert at.get("plotly_chart"), "no 3-D view"
+        assert '"mesh3d"' not in _house(at, "house_plan"), "the 3-D view drawn unasked"
+    # the 3-D view on request, and the flat views again without it
+    at.toggle(key="house_view_3d").set_value(True).run()
+    assert '"mesh3d"' in _house(at, "house_3d") and not _errors(at)
+    at.toggle(key="house_view_3d").set_value(False).run()
+    assert '"mesh3d"' not in _house(at, "house_plan")
+
+
+def _house(app, key: str) -> str:
+    """The figure spec of layer 1's house chart, which must be the one drawn under ``key``."""
+    (chart,) = [c for c in app.get("plotly_chart") if "-house_" in c.proto.id]
+    assert chart.proto.id.endswith(f"-{key}"), chart.proto.id
+    return chart.proto.spec
 
 
 def test_structure_updates_and_rotates(at):

@@ -1,5 +1,5 @@
-"""Plotly figures of the app: the house in 3-D with a compass, the location's data series and
-the results of a run. Pure functions: data in, :class:`plotly.graph_objects.Figure` out."""
+"""Plotly figures of the app: the house (a plan and an end view, or in 3-D) with a compass, the
+location's data series and the results of a run. Pure functions: data in, :class:`plotly.graph_objects.Figure` out."""
 
 from __future__ import annotations
 
@@ -140,6 +140,64 @@ def house_figure(geo: Geometry) -> go.Figure:
         showlegend=False, margin={"l": 0, "r": 0, "t": 30, "b": 0}, height=480,
         title=f"{geo.shape.replace('_', '-')} greenhouse, front end facing {geo.azimuth:g}°",
     )
+    return fig
+
+
+def house_plan_figure(geo: Geometry) -> go.Figure:
+    """The greenhouse in two flat views at true scale: the plan from above (east right, north
+    up) with the front end marked and N/E/S/W arrows, and the end view (the cross-section,
+    looking at the front end). Two small SVG drawings: a page redraws them in a few
+    milliseconds, where a browser without a graphics card takes about a second for the 3-D
+    view (docs/app.md, "Layer 1")."""
+    half, w = geo.length / 2.0, geo.width / 2.0
+    fig = make_subplots(rows=1, cols=2, column_widths=[0.55, 0.45], horizontal_spacing=0.1,
+                        subplot_titles=("plan, from above", "end view (front end)"))
+    corners = [(-half, -w), (half, -w), (half, w), (-half, w), (-half, -w)]
+    px, py = zip(*(_to_world(s, t, geo.azimuth) for s, t in corners), strict=True)
+    fig.add_trace(go.Scatter(x=px, y=py, mode="lines", fill="toself", fillcolor="#b7e4c7",
+                             line={"color": "#2d6a4f", "width": 2}, name="floor",
+                             hoverinfo="skip"), 1, 1)
+    if geo.shape in ("gable", "tunnel"):  # the ridge runs along the length
+        rx, ry = zip(*(_to_world(s, 0.0, geo.azimuth) for s in (-half, half)), strict=True)
+        fig.add_trace(go.Scatter(x=rx, y=ry, mode="lines", name="ridge", hoverinfo="skip",
+                                 line={"color": "#2d6a4f", "width": 1, "dash": "dot"}), 1, 1)
+    fe, fn = _to_world(half, 0.0, geo.azimuth)
+    fig.add_trace(go.Scatter(x=[fe], y=[fn], mode="markers+text", text=["front"],
+                             textposition="middle right", marker={"color": "#2d6a4f", "size": 8},
+                             textfont={"color": "#2d6a4f"}, name="front", hoverinfo="skip"),
+                  1, 1)
+    r = 0.6 * max(geo.length, geo.width) + 2.0
+    for label, (dx, dy) in {"N": (0.0, 1.0), "E": (1.0, 0.0), "S": (0.0, -1.0),
+                            "W": (-1.0, 0.0)}.items():
+        colour = "#c1121f" if label == "N" else "#333333"
+        fig.add_annotation(x=dx * r, y=dy * r, ax=0.0, ay=0.0, xref="x", yref="y", axref="x",
+                           ayref="y", showarrow=True, arrowhead=2, arrowwidth=2,
+                           arrowcolor=colour, text="", standoff=0)
+        fig.add_trace(go.Scatter(x=[dx * r * 1.15], y=[dy * r * 1.15], mode="text",
+                                 text=[label], textfont={"size": 15, "color": colour},
+                                 showlegend=False, hoverinfo="skip"), 1, 1)
+    span = r * 1.3
+    fig.update_xaxes(range=[-span, span], title_text="east [m]", row=1, col=1)
+    fig.update_yaxes(range=[-span, span], title_text="north [m]", scaleanchor="x",
+                     scaleratio=1, row=1, col=1)
+    pts = cross_section(geo)
+    tx, tz = zip(*(pts + pts[:1]), strict=True)
+    fig.add_trace(go.Scatter(x=tx, y=tz, mode="lines", fill="toself", fillcolor="#7fc8a9",
+                             line={"color": "#2d6a4f", "width": 2}, name="cross-section",
+                             hoverinfo="skip"), 1, 2)
+    top_t = max(pts, key=lambda p: p[1])[0]
+    fig.add_trace(go.Scatter(x=[w, top_t], y=[geo.wall_height / 2.0, geo.ridge_height],
+                             mode="text", text=[f"wall {geo.wall_height:g} m",
+                                                f"ridge {geo.ridge_height:.2f} m"],
+                             textposition=["middle right", "top center"],
+                             showlegend=False, hoverinfo="skip"), 1, 2)
+    room = max(geo.width, geo.ridge_height) * 0.75 + 1.0
+    fig.update_xaxes(range=[-room, room], title_text="across [m]", row=1, col=2)
+    fig.update_yaxes(range=[0.0, 1.6 * room], title_text="up [m]", scaleanchor="x2",
+                     scaleratio=1, row=1, col=2)
+    fig.update_layout(
+        showlegend=False, margin={"l": 0, "r": 0, "t": 60, "b": 0}, height=420,
+        title=f"{geo.shape.replace('_', '-')} greenhouse, front end facing {geo.azimuth:g}°")
     return fig
 
 

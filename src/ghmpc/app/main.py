@@ -122,6 +122,8 @@ LIMIT_WIDGETS = (("t_air_min", "price_air_low", 1.0, 0.1), ("t_air_max", "price_
 #: take their field's default; the example site and the override's first price are the app's.
 DEFAULTS: dict[str, Any] = {
     "education": False,
+    # layer 1: the house drawn in 3-D only on request
+    "house_view_3d": False,
     **{key: flat_meta(key).default for key in FIELD_WIDGETS},
     **{key: round(flat_meta(flat).default * f, 9) for key, (flat, f) in SCALED_WIDGETS.items()},
     # layer 2
@@ -485,10 +487,17 @@ def structure_view(shape: str, length: float, width: float, wall_height: float, 
                    azimuth: float, variant: str
                    ) -> tuple[Geometry, dict[str, float], Any, pd.DataFrame]:
     """Layer 1's greenhouse (:func:`ghmpc.app.layers.build_geometry`; its errors are raised,
-    not kept), its derived quantities, 3-D view and surfaces."""
+    not kept), its derived quantities, plan and end view, and surfaces."""
     geo = layers.build_geometry(shape, length, width, wall_height, roof_tilt, azimuth, variant)
-    return (geo, layers.derived_quantities(geo), charts.house_figure(geo),
+    return (geo, layers.derived_quantities(geo), charts.house_plan_figure(geo),
             layers.surfaces_table(geo))
+
+
+@st.cache_resource(max_entries=32, show_spinner=False)
+def house_3d(geo: Geometry) -> Any:
+    """Layer 1's 3-D view, drawn only when asked for (a browser without a graphics card takes
+    about a second to draw it, measured)."""
+    return charts.house_figure(geo)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -633,7 +642,12 @@ def layer_structure() -> Geometry | None:
         col.metric(name, f"{value:,.2f}")
     left, right = st.columns([3, 2])
     with left:
-        st.plotly_chart(house, key="house_3d")
+        if st.toggle("3-D view", key="house_view_3d",
+                     help="Turn the house around in 3-D (slower to draw on a computer "
+                          "without a graphics card)."):
+            st.plotly_chart(house_3d(geo), key="house_3d")
+        else:
+            st.plotly_chart(house, key="house_plan")
     with right:
         st.markdown("**Cover surfaces**")
         st.dataframe(surfaces, hide_index=True, key="surfaces_table")
