@@ -492,7 +492,27 @@ async def drive(url: str, sessions: int, browsers: int, monitor: Monitor,
         "interaction_s": interactions, "served_interaction_s": served,
         "light_sessions": {"n": len(light_ok), "page_runs": sum(r["full_runs"] for r in light_ok),
                            "fragment_runs": sum(r["fragment_runs"] for r in light_ok)},
+        "per_session": per_session(ok, light_ok, results, finished_at, min(clicks, default=0.0)),
     }
+
+
+def per_session(browser_subs: list[dict[str, Any]], light: list[dict[str, Any]],
+                results: Mapping[str, float], finished_at: Mapping[str, float],
+                first_click: float) -> list[dict[str, Any]]:
+    """Each submitted session's times: its click after the first one, click to "is queued",
+    to its run done on disk (browser sessions) and to its results shown [s], in click order
+    (which sessions waited, where the summaries only say how long)."""
+    def since(t: float | None, t0: float) -> float | None:
+        return None if t is None else round(t - t0, 2)
+
+    rows = [{"kind": "browser", "i": s["i"], "click_s": since(s["t_click"], first_click),
+             "submit_s": round(s["submit_s"], 2),
+             "finished_s": since(finished_at.get(s["sid"]), s["t_click"]),
+             "results_s": since(results.get(s["sid"]), s["t_click"])} for s in browser_subs]
+    rows += [{"kind": "light", "i": r["i"], "click_s": since(r["t_click"], first_click),
+              "submit_s": round(r["submit_s"], 2), "finished_s": None,
+              "results_s": since(r["t_results"], r["t_click"])} for r in light]
+    return sorted(rows, key=lambda r: (r["click_s"], r["i"]))
 
 
 def _wall_times(data_dir: Path) -> list[float]:
@@ -795,6 +815,7 @@ def bench(sessions: int, workers: int, browsers: int, max_minutes: float,
         "click_to_results_s": _summary(out["click_to_results_s"]),
         "click_to_finished_on_disk_s": _summary(out["click_to_finished_s"]),
         "click_to_queued_s": _summary(out["submit_s"]),
+        "per_session": out["per_session"],
         "run_wall_s": _summary(walls),
         "all_done_s": out["all_done_s"],
         # the chromium probe's interaction (the browser's drawing on this machine included),

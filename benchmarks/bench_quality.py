@@ -19,8 +19,13 @@ uses less of; the comparison is also given without it, so that the plans themsel
 compared. With ``--workers 2`` two runs share the machine, so the solve times recorded here
 are not the speed figures (those are in mpc.json).
 
+With ``--horizon-hours H`` both paths plan over the day-ahead horizon (``--horizon-hours``
+of ``ghmpc run``: 30 intervals of 120 s, then hourly ones up to H hours) and the comparison is
+kept under the file's ``day_ahead`` entry, beside the 1-hour horizon's.
+
 Run: .venv/bin/python benchmarks/bench_quality.py [--days 3] [--variants corrected,faithful]
      [--perturbations 0,1e-10,-1e-10,1e-9,-1e-9] [--workers 2] [--keep DIR]
+     [--horizon-hours 24]
 Writes benchmarks/results/quality.json as the runs finish (``"complete": false`` until the
 last one).
 """
@@ -69,15 +74,17 @@ def _row(kpis: dict[str, Any], wall: float) -> dict[str, Any]:
 
 
 def run_one(variant: str, solver: str, eps: float, days: float,
-            keep: Path | None = None) -> dict[str, Any]:
+            keep: Path | None = None, horizon_hours: float = 0.0) -> dict[str, Any]:
     """One 3-day closed loop; the seedling weight scaled by ``1 + eps``; with ``keep`` its
-    files (no plot) in ``keep/<variant>_<solver>_<eps>``."""
+    files (no plot) in ``keep/<variant>_<solver>_<eps>``; a day-ahead horizon of
+    ``horizon_hours`` (0: the N = 30 horizon alone)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from ghmpc.scenario import Scenario, run_scenario
 
     base = Scenario()
     s = base.replace(controller="nempc", days=days, dt=120.0, horizon=30, variant=variant,
-                     solver=solver, seed_weight=SEED_WEIGHT * (1.0 + eps))
+                     solver=solver, seed_weight=SEED_WEIGHT * (1.0 + eps),
+                     horizon_hours=horizon_hours)
     t0 = time.perf_counter()
     out = None if keep is None else keep / f"{variant}_{solver}_{eps:g}"
     run = run_scenario(s, out, plot=False)
@@ -138,6 +145,8 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--keep", type=Path, default=None,
                     help="folder for each run's files (trajectory.parquet, kpis.json, ...)")
+    ap.add_argument("--horizon-hours", type=float, default=0.0,
+                    help="a day-ahead horizon of this many hours (kept under 'day_ahead')")
     args = ap.parse_args()
     variants = args.variants.split(",")
     eps_list = [float(e) for e in args.perturbations.split(",")]
@@ -147,11 +156,24 @@ def main() -> None:
                            "git_commit": git_commit(), "complete": False,
                            "machine": machine_info(),
                            "load_average_1min_at_start": os.getloadavg()[0]}
+    if args.horizon_hours:
+        out["horizon_hours"] = args.horizon_hours
+    # a day-ahead comparison is kept beside the file's 1-hour one, and the other way round
+    kept = json.loads(args.out.read_text()) if args.out.exists() else {}
+
+    def write() -> None:
+        whole = ({**kept, "day_ahead": out} if args.horizon_hours
+                 else {**out, **({"day_ahead": kept["day_ahead"]} if "day_ahead" in kept
+                                 else {})})
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(whole, indent=2))
+
     runs: dict[str, dict[float, dict[str, dict[str, Any]]]] = {v: {} for v in variants}
     jobs = [(v, solver, eps) for v in variants for eps in eps_list for solver in ("ipopt", "hpipm")]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        futures = {pool.submit(run_one, v, solver, eps, args.days, args.keep): (v, solver, eps)
+        futures = {pool.submit(run_one, v, solver, eps, args.days, args.keep,
+                               args.horizon_hours): (v, solver, eps)
                    for v, solver, eps in jobs}
         for fut in as_completed(futures):
             v, solver, eps = futures[fut]
@@ -162,12 +184,11 @@ def main() -> None:
                   flush=True)
             for name in variants:
                 out[name] = summarise(runs[name])
-            args.out.parent.mkdir(parents=True, exist_ok=True)
-            args.out.write_text(json.dumps(out, indent=2))
+            write()
     out.update(complete=True, wall_s=time.perf_counter() - t0,
                load_average_1min_at_end=os.getloadavg()[0])
     out["machine"] = {**out["machine"], **machine_info(at_start=out["machine"]["calibration"])}
-    args.out.write_text(json.dumps(out, indent=2))
+    write()
     for name in variants:
         s = out[name]
         print(name, json.dumps({k: s.get(k) for k in ("median_relative_difference",

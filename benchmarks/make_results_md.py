@@ -352,6 +352,15 @@ def plan_quality_tables(d: Json) -> list[Table]:
 
 
 def quality_tables(d: Json) -> list[Table]:
+    out = [_quality_table(d, "")]
+    ahead = d.get("day_ahead")
+    if isinstance(ahead, Mapping):
+        out.append(_quality_table(ahead, f", day-ahead horizon of {fmt(ahead.get('horizon_hours'), 'g')} h "
+                                         f"(commit {ahead.get('git_commit', '–')})"))
+    return out
+
+
+def _quality_table(d: Json, what: str) -> Table:
     rows = []
     for v, r in variants(d):
         pair = next((p for p in r.get("pairs", []) if p.get("eps") == 0.0), None) or {}
@@ -365,12 +374,12 @@ def quality_tables(d: Json) -> list[Table]:
                      pct(r.get("fast_converged_min")),
                      fmt(r.get("solver_cpu_ratio_ipopt_over_fast"), ".1f", "×"),
                      yes(r.get("money_met") and r.get("net_met") and r.get("converged_met"))])
-    return [(f"{fmt(d.get('days'), 'g')} days, {d.get('perturbed')} for eps in "
-             f"{d.get('perturbations')}; target: within {pct(d.get('target_rel'))} of IPOPT, "
-             f"≥ {pct(d.get('target_converged'))} converged",
-             ["variant", "money, fast / IPOPT (eps = 0) [EUR]", "net, fast / IPOPT (eps = 0) [EUR]",
-              "difference money / net, median pair", "worst pair", "IPOPT against itself, net spread",
-              "converged, fast (lowest)", "solver CPU, IPOPT / fast", "met"], rows)]
+    return (f"{fmt(d.get('days'), 'g')} days{what}, {d.get('perturbed')} for eps in "
+            f"{d.get('perturbations')}; target: within {pct(d.get('target_rel'))} of IPOPT, "
+            f"≥ {pct(d.get('target_converged'))} converged",
+            ["variant", "money, fast / IPOPT (eps = 0) [EUR]", "net, fast / IPOPT (eps = 0) [EUR]",
+             "difference money / net, median pair", "worst pair", "IPOPT against itself, net spread",
+             "converged, fast (lowest)", "solver CPU, IPOPT / fast", "met"], rows)
 
 
 def startup_tables(d: Json) -> list[Table]:
