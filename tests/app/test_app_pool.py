@@ -104,6 +104,35 @@ def test_every_sessions_first_run_before_anyones_second(threads_pool):
     assert STARTED == ["001-1_run", "003-3_run", "004-4_run", "002-2_run"]
 
 
+def test_the_dispatcher_asks_the_scheduler_outside_the_pools_lock(threads_pool):
+    """A scheduler slow to say its worker threads (busy, or across a network) must not hold
+    up the pages: each page run takes the pool's lock for its refusal and its submit."""
+    p = threads_pool(workers=1)
+    asked, answer = threading.Event(), threading.Event()
+
+    def slow_threads() -> int:
+        asked.set()
+        assert answer.wait(HUNG_S), "the test never answered"
+        return 1
+
+    p._threads = slow_threads  # the pool asks this of its executor before it dispatches
+    a, b = store.new_session_id(), store.new_session_id()
+    a1 = _submit(p, a, 1)
+    assert asked.wait(HUNG_S), "the dispatcher never asked for the threads"
+    paged = threading.Event()
+
+    def page() -> None:  # another student's page run meanwhile
+        assert p.refusal(b) is None
+        _submit(p, b, 2)
+        paged.set()
+
+    threading.Thread(target=page, daemon=True).start()
+    assert paged.wait(HUNG_S), "a page waited for the scheduler's answer"
+    assert _status(a1)["status"] == jobs.QUEUED  # nothing dispatched without the answer
+    answer.set()
+    _wait_for(lambda: _status(a1).get("status") == jobs.DONE)
+
+
 def test_expected_wait_learns_from_finished_runs(threads_pool):
     p = threads_pool(workers=1)
     before = p.estimate_s("nempc", 720)

@@ -552,8 +552,13 @@ class Pool:
         now = time.time()
         self._reap()
         with self._lock:
-            if self._queue and len(self._running) < self._capacity:
-                self._capacity = self._threads()
+            free = bool(self._queue) and len(self._running) < self._capacity
+        # asked of the scheduler outside the lock: every page run takes that lock (its
+        # refusal, its submit), and a busy or remote scheduler may take seconds to answer
+        capacity = self._threads() if free else None
+        with self._lock:
+            if capacity is not None:
+                self._capacity = capacity
             started = False
             while self._queue and len(self._running) < self._capacity:
                 e = self._order_locked()[0]
