@@ -4,7 +4,8 @@ seedlings, dt = 120 s, N = 30, the offline default weather, a flat 0.0612 EUR/kW
 first ``--steps`` steps, under the market preset, the paper preset, each preset's economics
 with the other's limits, and the market preset with one of its limit fields at the paper's
 value. Recorded per variant: the median step time, the histogram of SQP iterations (the first
-step left out) and the steps handed to IPOPT.
+step left out), the steps handed to IPOPT, and the median residuals of the SQP's starting
+point (the shifted previous plan: how far the new horizon's problem moved the optimum).
 
 Run: .venv/bin/python benchmarks/bench_sqp_limits.py [--steps 80]
 Writes benchmarks/results/sqp_limits.json.
@@ -55,19 +56,28 @@ def run(economics: Economics, limits: Limits, steps: int) -> dict[str, Any]:
     sim = PlantSimulator(model, DT, rtol=1e-7, atol=1e-7)
     mpc.reset(x, np.zeros(4))
     times, iterations, handed = [], [], 0
+    start_pr, start_du = [], []
+    sqp = mpc.ladder.solver  # the structured SQP (the fast path's first rung)
     for k in range(steps):
         fc = Forecast(D[k: k + N + 1], np.full(N + 1, 0.0612), np.full(N + 1, 200.0))
         t0 = time.perf_counter()
         dec = mpc.decide(k, x, fc)
         times.append(time.perf_counter() - t0)
         iterations.append(int(dec.iterations))
+        if k > 0:
+            st = sqp.stats()
+            start_pr.append(float(st["start_primal_residual"]))
+            start_du.append(float(st["start_dual_residual"]))
         handed += k > 0 and "IPOPT after SQP" in dec.status
         x = sim.step(x, dec.u, D[k])
     hist = Counter(iterations[1:])
     return {"median_ms": 1e3 * float(np.median(times[1:])),
             "iterations_histogram": {str(k): hist[k] for k in sorted(hist)},
             "one_iteration_share": hist[1] / max(1, steps - 1),
-            "ipopt_handovers": int(handed), "steps": steps}
+            "ipopt_handovers": int(handed), "steps": steps,
+            # the warm start's residuals (the shifted plan in the new horizon's problem)
+            "start_primal_residual_median": float(np.median(start_pr)),
+            "start_dual_residual_median": float(np.median(start_du))}
 
 
 def main() -> None:

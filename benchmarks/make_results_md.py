@@ -519,11 +519,14 @@ def horizon_tables(d: Json) -> list[Table]:
 def sqp_limits_tables(d: Json) -> list[Table]:
     rows = [[name, fmt(v.get("median_ms")), pct(v.get("one_iteration_share")),
              str(v.get("ipopt_handovers", "–")),
-             ", ".join(f"{k}: {n}" for k, n in (v.get("iterations_histogram") or {}).items())]
+             ", ".join(f"{k}: {n}" for k, n in (v.get("iterations_histogram") or {}).items()),
+             f"{fmt(v.get('start_primal_residual_median'), '.2g')} / "
+             f"{fmt(v.get('start_dual_residual_median'), '.2g')}"]
             for name, v in (d.get("variants") or {}).items()]
     return [("The fast path's steps by preset field",
              ["variant", "median step [ms]", "steps in one SQP iteration",
-              "handed to IPOPT", "SQP iterations: steps"], rows)]
+              "handed to IPOPT", "SQP iterations: steps",
+              "warm start's residuals, primal / dual (median)"], rows)]
 
 
 def app_draw_tables(d: Json) -> list[Table]:

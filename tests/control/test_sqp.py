@@ -151,9 +151,13 @@ def test_sqp_converges_back_to_its_solution_quadratically(setting):
     mpc.solver.opt = replace(opt, estimate_multipliers=False)
     mpc.solver._residuals = record  # type: ignore[method-assign]
     sol = mpc.solver(x0=w, lam_x0=warm["lam_x"], lam_g0=warm["lam_g"], **args)
-    assert mpc.solver.stats()["return_status"] == "Solve_Succeeded", residuals
+    st = mpc.solver.stats()
+    assert st["return_status"] == "Solve_Succeeded", residuals
     assert len(residuals) <= 5
     assert residuals[2] < 1e-2 * residuals[1]
+    # the starting point's residuals are recorded apart from the last iterate's
+    assert max(st["start_primal_residual"], st["start_dual_residual"]) == residuals[0]
+    assert st["start_primal_residual"] > st["primal_residual"]
     # both points meet the tolerance (1e-6); in the flattest directions that leaves a few
     # 1e-5 between them (3.6e-5 with the row penalty's path to warm["x"]), against the 1e-3
     # perturbation

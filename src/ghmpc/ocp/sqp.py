@@ -293,7 +293,7 @@ class StructuredSQP:
         status, it, t_qp, t_eval, qp_iters = "Maximum_Iterations_Exceeded", 0, 0.0, 0.0, 0
         since, backtracks, last, n_estimated, n_sweeps = 0, 0, None, 0, 0
         ev = None
-        pr = du = np.inf
+        pr = du = pr_start = du_start = np.inf
         for it in range(opt.max_iter + 1):
             te = time.perf_counter()
             ev = self._evaluate(w, p)
@@ -305,6 +305,8 @@ class StructuredSQP:
                 break
             pr_prev, du_prev = pr, du
             pr, du = self._residuals(w, ev, lam_g, lam_x, lbx, ubx, lbg, ubg)
+            if it == 0:
+                pr_start, du_start = pr, du
             if it >= 1:
                 lam_g, lam_x, du, better = self._better_multipliers(w, ev, lam_g, lam_x, du, lbx,
                                                                     ubx, lbg, ubg)
@@ -379,6 +381,9 @@ class StructuredSQP:
             "multipliers_estimated": n_estimated,
             # dynamics-only Newton steps tried (each one evaluation, no QP)
             "feasibility_sweeps": n_sweeps,
+            # the residuals of the starting point (a shifted plan: how far the new horizon's
+            # problem moved its optimum)
+            "start_primal_residual": pr_start, "start_dual_residual": du_start,
         }
         f = self._objective(ev) if ev is not None else np.nan
         g = ev["g"] if ev is not None else np.full(self.n * self.ng, np.nan)
