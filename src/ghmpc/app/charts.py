@@ -1,5 +1,6 @@
 """Plotly figures of the app: the house (a plan and an end view, or in 3-D) with a compass, the
-location's data series and the results of a run. Pure functions: data in, :class:`plotly.graph_objects.Figure` out."""
+location's data series and the results of a run. Pure functions: data in,
+:class:`plotly.graph_objects.Figure` out."""
 
 from __future__ import annotations
 
@@ -146,9 +147,9 @@ def house_figure(geo: Geometry) -> go.Figure:
 def house_plan_figure(geo: Geometry) -> go.Figure:
     """The greenhouse in two flat views at true scale: the plan from above (east right, north
     up) with the front end marked and N/E/S/W arrows, and the end view (the cross-section,
-    looking at the front end). Two small SVG drawings: a page redraws them in a few
-    milliseconds, where a browser without a graphics card takes about a second for the 3-D
-    view (docs/app.md, "Layer 1")."""
+    looking at the front end). Two small SVG drawings, which a browser without a graphics
+    card redraws about 0.6 s faster a change than the 3-D view (docs/app.md, layer 1;
+    ``benchmarks/bench_app_draw.py``)."""
     half, w = geo.length / 2.0, geo.width / 2.0
     fig = make_subplots(rows=1, cols=2, column_widths=[0.55, 0.45], horizontal_spacing=0.1,
                         subplot_titles=("plan, from above", "end view (front end)"))

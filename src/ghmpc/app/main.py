@@ -495,8 +495,8 @@ def structure_view(shape: str, length: float, width: float, wall_height: float, 
 
 @st.cache_resource(max_entries=32, show_spinner=False)
 def house_3d(geo: Geometry) -> Any:
-    """Layer 1's 3-D view, drawn only when asked for (a browser without a graphics card takes
-    about a second to draw it, measured)."""
+    """Layer 1's 3-D view, drawn only when asked for (a browser without a graphics card draws
+    it in software: about 0.6 s more a change, ``benchmarks/bench_app_draw.py``)."""
     return charts.house_figure(geo)
 
 
