@@ -344,6 +344,7 @@ async def _light(url: str, i: int, opened: list[int], start: asyncio.Event) -> d
         await start.wait()
         t_click = time.time()
         await session.click("▶ Run")
+        t_answered = time.time()  # the click's page run has finished
         while not (session.shows("is queued") or session.shows("is running")
                    or session.shows("finished in") or session.shows("failed")):
             await asyncio.sleep(0.1)
@@ -351,6 +352,7 @@ async def _light(url: str, i: int, opened: list[int], start: asyncio.Event) -> d
         sid = session.query.split("session=")[1][:32]
         t_results = await session.wait_for_text("finished in", timeout=24 * 3600.0)
         return {"i": i, "sid": sid, "t_click": t_click, "submit_s": t_said - t_click,
+                "answered_s": t_answered - t_click,
                 "t_results": t_results, "full_runs": session.full_runs,
                 "fragment_runs": session.fragment_runs}
     finally:
@@ -500,17 +502,21 @@ def per_session(browser_subs: list[dict[str, Any]], light: list[dict[str, Any]],
                 results: Mapping[str, float], finished_at: Mapping[str, float],
                 first_click: float) -> list[dict[str, Any]]:
     """Each submitted session's times: its click after the first one, click to "is queued",
-    to its run done on disk (browser sessions) and to its results shown [s], in click order
-    (which sessions waited, where the summaries only say how long)."""
+    to the click's page run finished (light sessions: a later "is queued" is then the
+    client's, or a fragment's, not the click's), to its run done on disk (browser sessions)
+    and to its results shown [s], in click order (which sessions waited, where the summaries
+    only say how long)."""
     def since(t: float | None, t0: float) -> float | None:
         return None if t is None else round(t - t0, 2)
 
     rows = [{"kind": "browser", "i": s["i"], "click_s": since(s["t_click"], first_click),
-             "submit_s": round(s["submit_s"], 2),
+             "submit_s": round(s["submit_s"], 2), "answered_s": None,
              "finished_s": since(finished_at.get(s["sid"]), s["t_click"]),
              "results_s": since(results.get(s["sid"]), s["t_click"])} for s in browser_subs]
     rows += [{"kind": "light", "i": r["i"], "click_s": since(r["t_click"], first_click),
-              "submit_s": round(r["submit_s"], 2), "finished_s": None,
+              "submit_s": round(r["submit_s"], 2),
+              "answered_s": round(r["answered_s"], 2) if "answered_s" in r else None,
+              "finished_s": None,
               "results_s": since(r["t_results"], r["t_click"])} for r in light]
     return sorted(rows, key=lambda r: (r["click_s"], r["i"]))
 

@@ -231,12 +231,13 @@ def test_each_session_is_kept_in_click_order_with_its_own_times(bench):
     # two browser sessions (one whose results were never drawn) and one light session
     subs = [{"i": 1, "sid": "b", "t_click": 105.0, "submit_s": 2.5},
             {"i": 0, "sid": "a", "t_click": 100.0, "submit_s": 300.0}]
-    light = [{"i": 2, "t_click": 101.0, "submit_s": 0.4, "t_results": 161.0}]
+    light = [{"i": 2, "t_click": 101.0, "submit_s": 0.4, "answered_s": 0.3, "t_results": 161.0}]
     rows = bench.per_session(subs, light, results={"a": 420.0}, finished_at={"a": 415.0},
                              first_click=100.0)
     assert [r["i"] for r in rows] == [0, 2, 1]
     assert rows[0] == {"kind": "browser", "i": 0, "click_s": 0.0, "submit_s": 300.0,
-                       "finished_s": 315.0, "results_s": 320.0}
+                       "answered_s": None, "finished_s": 315.0, "results_s": 320.0}
     assert rows[1]["kind"] == "light" and rows[1]["results_s"] == 60.0
+    assert rows[1]["answered_s"] == 0.3
     assert rows[1]["finished_s"] is None
     assert rows[2]["click_s"] == 5.0 and rows[2]["results_s"] is None
