@@ -148,11 +148,9 @@ class SQPOptions:
     #: ``row_penalty / |a|^2 (a ds - c)^2 / 2`` (``a ds = c`` the row at its bound) and the shift
     #: is made again: the term vanishes on the rows' active set, so that the QP's step and
     #: multipliers are unchanged while the rows stay active, and the recursion sees the
-    #: directions those rows hold (0 turns it off; docs/control.md, item 3 of the fast path).
-    #: Steps handed to IPOPT under the market preset at N = 30, 120 s (the first 240 steps
-    #: with 50 g/m2 seedlings / one day at 500 g/m2): 28 / 59 with 10, 6 / 21 with 30, 3 / 31
-    #: with 100; under the paper's prices one day at 500 g/m2 gave 97 with 10 and 30, 113 with
-    #: 100
+    #: directions those rows hold (0 turns it off). 30 handed as many solves on to IPOPT as
+    #: 10 or fewer, up to 5x fewer, in every measurement of docs/control.md (item 3 of the
+    #: fast path)
     row_penalty: float = 30.0
 
 
