@@ -515,7 +515,7 @@ def per_session(browser_subs: list[dict[str, Any]], light: list[dict[str, Any]],
              "results_s": since(results.get(s["sid"]), s["t_click"])} for s in browser_subs]
     rows += [{"kind": "light", "i": r["i"], "click_s": since(r["t_click"], first_click),
               "submit_s": round(r["submit_s"], 2),
-              "answered_s": round(r["answered_s"], 2) if "answered_s" in r else None,
+              "answered_s": round(r["answered_s"], 2),
               "finished_s": None,
               "results_s": since(r["t_results"], r["t_click"])} for r in light]
     return sorted(rows, key=lambda r: (r["click_s"], r["i"]))

@@ -36,6 +36,7 @@ import argparse
 import json
 import os
 import statistics
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -135,6 +136,22 @@ def summarise(runs: dict[float, dict[str, dict[str, Any]]]) -> dict[str, Any]:
     return out
 
 
+def _kept(path: Path) -> dict[str, Any]:
+    """The quality file already at ``path`` ({} if none); anything else there is the user's
+    and is refused rather than overwritten."""
+    if not path.exists():
+        return {}
+    try:
+        kept = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        kept = None
+    if not isinstance(kept, dict) or "target_rel" not in kept:
+        print(f"error: --out {path} exists and is not a quality results file; name a new file",
+              file=sys.stderr)
+        sys.exit(2)
+    return kept
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--days", type=float, default=3.0)
@@ -159,7 +176,7 @@ def main() -> None:
     if args.horizon_hours:
         out["horizon_hours"] = args.horizon_hours
     # a day-ahead comparison is kept beside the file's 1-hour one, and the other way round
-    kept = json.loads(args.out.read_text()) if args.out.exists() else {}
+    kept = _kept(args.out)
 
     def write() -> None:
         whole = ({**kept, "day_ahead": out} if args.horizon_hours

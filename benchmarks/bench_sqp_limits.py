@@ -3,7 +3,8 @@ step"): the economic MPC of ``bench_mpc.py``'s ``fast30`` (default greenhouse, 5
 seedlings, dt = 120 s, N = 30, the offline default weather, a flat 0.0612 EUR/kWh) over the
 first ``--steps`` steps, under the market preset, the paper preset, each preset's economics
 with the other's limits, and the market preset with one of its limit fields at the paper's
-value. Recorded per variant: the median step time, the histogram of SQP iterations (the first
+value; and the market preset with the SQP's row penalty at its former 10
+(``SQPOptions.row_penalty``, 30 now). Recorded per variant: the median step time, the histogram of SQP iterations (the first
 step left out), the steps handed to IPOPT, and the median residuals of the SQP's starting
 point (the shifted previous plan: how far the new horizon's problem moved the optimum).
 
@@ -27,6 +28,7 @@ from machine import machine_info  # benchmarks/ is the script's folder
 from ghmpc.control.base import Economics, Forecast, Limits
 from ghmpc.control.nmpc.controller import EconomicMPC
 from ghmpc.control.nmpc.settings import MPCSettings
+from ghmpc.control.nmpc.solvers import sqp_options
 from ghmpc.model import GreenhouseModel
 from ghmpc.scenario.weather import DEFAULT_START, prepare_weather
 from ghmpc.sim.openloop import initial_state
@@ -36,23 +38,35 @@ OUT = Path(__file__).parent / "results" / "sqp_limits.json"
 DT, N = 120.0, 30
 
 
-def variants() -> dict[str, tuple[Economics, Limits]]:
+#: The SQP's row penalty before it was raised to its default (docs/control.md, item 3).
+FORMER_ROW_PENALTY = 10.0
+
+
+def variants() -> dict[str, tuple[Economics, Limits, float | None]]:
+    """Each variant's economics, limits and row penalty (None: the default)."""
     mk, pk = Economics.of_preset("market"), Economics.of_preset("paper")
     lm, lp = Limits.of_preset("market"), Limits.of_preset("paper")
-    out = {"market": (mk, lm), "paper": (pk, lp), "market economics, paper limits": (mk, lp),
-           "paper economics, market limits": (pk, lm)}
+    out = {"market": (mk, lm, None), "paper": (pk, lp, None),
+           "market economics, paper limits": (mk, lp, None),
+           "paper economics, market limits": (pk, lm, None)}
     for f in fields(Limits):
         if getattr(lm, f.name) != getattr(lp, f.name):
-            out[f"market, paper {f.name}"] = (mk, replace(lm, **{f.name: getattr(lp, f.name)}))
+            out[f"market, paper {f.name}"] = (mk, replace(lm, **{f.name: getattr(lp, f.name)}),
+                                              None)
+    out[f"market, row penalty {FORMER_ROW_PENALTY:g}"] = (mk, lm, FORMER_ROW_PENALTY)
     return out
 
 
-def run(economics: Economics, limits: Limits, steps: int) -> dict[str, Any]:
+def run(economics: Economics, limits: Limits, steps: int,
+        row_penalty: float | None = None) -> dict[str, Any]:
     model = GreenhouseModel()
     w = prepare_weather(model, DEFAULT_START, steps + N + 1, DT)
     D = w.matrix()
     x = initial_state(model, w, np.zeros(4), DT)
-    mpc = EconomicMPC(model, MPCSettings(dt=DT, horizon=N), economics=economics, limits=limits)
+    st = MPCSettings(dt=DT, horizon=N)
+    if row_penalty is not None:
+        st = replace(st, sqp=replace(sqp_options(st), row_penalty=row_penalty))
+    mpc = EconomicMPC(model, st, economics=economics, limits=limits)
     sim = PlantSimulator(model, DT, rtol=1e-7, atol=1e-7)
     mpc.reset(x, np.zeros(4))
     times, iterations, handed = [], [], 0
@@ -85,8 +99,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=80)
     args = ap.parse_args()
     out: dict[str, Any] = {"variants": {}}
-    for name, (econ, lim) in variants().items():
-        out["variants"][name] = row = run(econ, lim, args.steps)
+    for name, (econ, lim, rho) in variants().items():
+        out["variants"][name] = row = run(econ, lim, args.steps, rho)
         print(f"{name:40s} {row['median_ms']:6.1f} ms  {row['iterations_histogram']}  "
               f"IPOPT {row['ipopt_handovers']}", flush=True)
     out["machine"] = machine_info()

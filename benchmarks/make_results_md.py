@@ -562,8 +562,9 @@ SECTIONS: dict[str, Section] = {
         "Which preset field slows the fast path", f"{_PY} benchmarks/bench_sqp_limits.py",
         "The fast path of `mpc.json`'s `fast30` over the first 80 steps under the market and "
         "the paper preset, each one's economics with the other's limits, and the market preset "
-        "with one limit field at the paper's value: median step, SQP iterations, hand-overs "
-        "to IPOPT.", sqp_limits_tables),
+        "with one limit field at the paper's value, and the market preset with the former row "
+        "penalty: median step, SQP iterations, hand-overs to IPOPT, the warm start's "
+        "residuals.", sqp_limits_tables),
     "runs": Section(
         "Whole commands", f"{_PY} benchmarks/bench_runs.py --skip-cold --fifteen-days",
         "Wall time of `ghmpc run` (1 and 15 days) and of `make run`'s league, each run as a "

@@ -118,3 +118,26 @@ def test_the_shadow_answers_the_applied_trajectory_and_is_told_the_applied_input
     assert (s["steps"], s["compared"], s["same_plan"], s["fast_worse"], s["fast_better"]) == (3, 2, 1, 1, 0)
     assert s["steps_fast_worse"] == [1] and s["objective_gap_sum_worse"] == pytest.approx(1.0)
     assert s["steps_du_over_1pt"] == 1 and s["both_converged"] == 2
+
+
+@pytest.mark.parametrize("content", ["not json", "[1, 2]", '{"net_eur": 1}', None])
+def test_an_out_that_is_not_a_quality_file_is_refused_and_left_as_it_was(tmp_path, capsys,
+                                                                          content):
+    b = _bench()
+    target = tmp_path / "mine"
+    if content is None:
+        target.mkdir()  # a folder of the user's
+    else:
+        target.write_text(content)
+    with pytest.raises(SystemExit) as e:
+        b._kept(target)
+    assert e.value.code == 2
+    assert "is not a quality results file" in capsys.readouterr().err
+    assert target.is_dir() if content is None else target.read_text() == content
+
+
+def test_a_quality_file_at_out_is_kept_and_a_missing_one_is_empty(tmp_path):
+    b = _bench()
+    assert b._kept(tmp_path / "new.json") == {}
+    (tmp_path / "q.json").write_text('{"target_rel": 0.005, "day_ahead": {"days": 3}}')
+    assert b._kept(tmp_path / "q.json")["day_ahead"] == {"days": 3}
