@@ -4,9 +4,10 @@ seedlings, dt = 120 s, N = 30, the offline default weather, a flat 0.0612 EUR/kW
 first ``--steps`` steps, under the market preset, the paper preset, each preset's economics
 with the other's limits, and the market preset with one of its limit fields at the paper's
 value; and the market preset with the SQP's row penalty at its former 10
-(``SQPOptions.row_penalty``, 30 now). Recorded per variant: the median step time, the histogram of SQP iterations (the first
-step left out), the steps handed to IPOPT, and the median residuals of the SQP's starting
-point (the shifted previous plan: how far the new horizon's problem moved the optimum).
+(``SQPOptions.row_penalty``, 30 now). Recorded per variant: the median step time, the
+histogram of SQP iterations (the first step left out), the steps handed to IPOPT, and the
+median residuals of the SQP's starting point (the shifted previous plan: how far the new
+horizon's problem moved the optimum).
 
 Run: .venv/bin/python benchmarks/bench_sqp_limits.py [--steps 80]
 Writes benchmarks/results/sqp_limits.json.
@@ -71,7 +72,7 @@ def run(economics: Economics, limits: Limits, steps: int,
     mpc.reset(x, np.zeros(4))
     times, iterations, handed = [], [], 0
     start_pr, start_du = [], []
-    sqp = mpc.ladder.solver  # the structured SQP (the fast path's first rung)
+    sqp = mpc.solver  # the structured SQP (the fast path's first rung)
     for k in range(steps):
         fc = Forecast(D[k: k + N + 1], np.full(N + 1, 0.0612), np.full(N + 1, 200.0))
         t0 = time.perf_counter()
@@ -79,9 +80,9 @@ def run(economics: Economics, limits: Limits, steps: int,
         times.append(time.perf_counter() - t0)
         iterations.append(int(dec.iterations))
         if k > 0:
-            st = sqp.stats()
-            start_pr.append(float(st["start_primal_residual"]))
-            start_du.append(float(st["start_dual_residual"]))
+            stats = sqp.stats()
+            start_pr.append(float(stats["start_primal_residual"]))
+            start_du.append(float(stats["start_dual_residual"]))
         handed += k > 0 and "IPOPT after SQP" in dec.status
         x = sim.step(x, dec.u, D[k])
     hist = Counter(iterations[1:])
