@@ -21,9 +21,10 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(VENV)/bin/ghmpc league --days 1 --dt 120 --horizon 30 --controllers none,rule,nempc --jit --out $(OUT)
 
-## test: the offline test suite
+## test: the offline test suite, on TEST_WORKERS processes (each test module on one of them)
+TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 ## lint: ruff on the code, mypy on the package (configured in pyproject.toml, [tool.mypy]),
 ## and docs/model.md's flux list, docs/experiments.md's result tables and docs/settings.md's

@@ -43,6 +43,19 @@ pytestmark = [
 ]
 
 RUN_TIMEOUT_MS = HUNG_MS  # a safety stop for a hang (tests/waiting.py), not a budget
+#: Counts the page's script runs: Streamlit marks its root ``data-test-script-state="running"``
+#: for each one (its own end-to-end tests wait on the same attribute).
+COUNT_RUNS_JS = """
+new MutationObserver(() => {
+  const app = document.querySelector("[data-testid='stApp']");
+  const state = app && app.getAttribute('data-test-script-state');
+  if (state === 'running' && window.__ghmpcLast !== 'running') {
+    window.__ghmpcRuns = (window.__ghmpcRuns || 0) + 1;
+  }
+  window.__ghmpcLast = state;
+}).observe(document, {attributes: true, subtree: true, childList: true,
+                      attributeFilter: ['data-test-script-state']});
+"""
 #: The phases a run shows before its first step is done (layers.PHASE_TEXT).
 EARLY_PHASE = re.compile(r"starting|loading the weather|spinning up|building the controller|"
                          r"compiling the controller|first step")
@@ -50,7 +63,11 @@ EARLY_PHASE = re.compile(r"starting|loading the weather|spinning up|building the
 
 @pytest.fixture(scope="module")
 def sync_api():
-    return pytest.importorskip("playwright.sync_api")
+    api = pytest.importorskip("playwright.sync_api")
+    # every assertion waits as long as a hang allows, not the default 5 s that a page run on
+    # a loaded machine exceeds
+    api.expect.set_options(timeout=HUNG_MS)
+    return api
 
 
 @pytest.fixture(scope="module")
@@ -70,6 +87,7 @@ def page(browser, app_server):
     # every action waits for its element as long as a hang allows, never a budget of the
     # default 30 s that a loaded machine's page runs exceed
     context.set_default_timeout(HUNG_MS)
+    context.add_init_script(COUNT_RUNS_JS)
     pg = context.new_page()
     pg.goto(app_server)
     pg.get_by_role("tab", name="1 · Structure").wait_for(timeout=HUNG_MS)
@@ -79,29 +97,61 @@ def page(browser, app_server):
         context.close()
 
 
+def _runs(page) -> int:
+    """How many script runs the page has started (:data:`COUNT_RUNS_JS`)."""
+    return int(page.evaluate("() => window.__ghmpcRuns || 0"))
+
+
+def _settled(page, runs_before: int) -> None:
+    """Wait for a script run started after ``runs_before`` runs to end: the page's answer to
+    a change, not a fixed pause that a loaded machine outlasts."""
+    page.wait_for_function(
+        "n => (window.__ghmpcRuns || 0) > n && document.querySelector("
+        "\"[data-testid='stApp']\")?.getAttribute('data-test-script-state') === 'notRunning'",
+        arg=runs_before, timeout=HUNG_MS)
+
+
 def _number(page, label: str, value: float) -> None:
+    """Type ``value`` into a number box and wait for the page's run that takes it; typed
+    again if that run showed the box's old value (a change typed while the page still ran
+    for the previous one can be overwritten by it)."""
     box = page.get_by_label(label, exact=True)
-    box.fill(str(value))
-    box.press("Enter")
-    page.wait_for_timeout(400)
+    for _ in range(5):
+        if float(box.input_value()) == float(value):
+            return
+        before = _runs(page)
+        box.fill(str(value))
+        box.press("Enter")
+        _settled(page, before)
+    assert float(box.input_value()) == float(value), f"{label!r} does not keep {value}"
 
 
 def _text(page, label: str, value: str) -> None:
     box = page.get_by_label(label, exact=True)
-    box.fill(value)
-    box.press("Enter")
-    page.wait_for_timeout(400)
+    for _ in range(5):
+        if box.input_value() == value:
+            return
+        before = _runs(page)
+        box.fill(value)
+        box.press("Enter")
+        _settled(page, before)
+    assert box.input_value() == value, f"{label!r} does not keep {value!r}"
 
 
 def _where(page, mode: str) -> None:
+    choice = page.get_by_role("radiogroup").get_by_role("radio", name=mode, exact=True)
+    if choice.is_checked():
+        return
+    before = _runs(page)
     page.get_by_role("radiogroup").get_by_text(mode, exact=True).click()
-    page.wait_for_timeout(400)
+    _settled(page, before)
 
 
 def _select(page, label: str, option: str) -> None:
+    before = _runs(page)
     page.get_by_label(label, exact=False).first.click()
     page.get_by_role("option", name=option).click()
-    page.wait_for_timeout(400)
+    _settled(page, before)
 
 
 def _download(page, button: str) -> tuple[str, bytes]:
@@ -270,7 +320,6 @@ def test_clear_errors_and_immediate_cancel(page, sync_api):
     _text(page, "Place name (e.g. 'Bratislava' or 'Valencia, ES')", "Atlantiss")
     errors = page.locator("[data-testid='stAlert']").filter(has_text="Atlantiss")
     expect(errors).to_have_count(1, timeout=HUNG_MS)
-    page.wait_for_timeout(1000)
     assert page.get_by_text(re.compile("did you mean")).count() == 1
     # item 14: the phase before the first step, and Cancel says so at once everywhere
     _where(page, "Offline default site")
