@@ -7,7 +7,10 @@ value; and the market preset with the SQP's row penalty at its former 10
 (``SQPOptions.row_penalty``, 30 now). Recorded per variant: the median step time, the
 histogram of SQP iterations (the first step left out), the steps handed to IPOPT, and the
 median residuals of the SQP's starting point (the shifted previous plan: how far the new
-horizon's problem moved the optimum).
+horizon's problem moved the optimum), and the SQP's wall time per step by part
+(``StructuredSQP.stats()["t_wall_parts"]``: evaluation, Hessian, condensing, reduction,
+convexification, HPIPM, residuals with the multiplier estimate, feasibility sweep; the glue
+is the rest).
 
 Run: .venv/bin/python benchmarks/bench_sqp_limits.py [--steps 80]
 Writes benchmarks/results/sqp_limits.json.
@@ -31,6 +34,7 @@ from ghmpc.control.nmpc.controller import EconomicMPC
 from ghmpc.control.nmpc.settings import MPCSettings
 from ghmpc.control.nmpc.solvers import sqp_options
 from ghmpc.model import GreenhouseModel
+from ghmpc.ocp.sqp import PARTS
 from ghmpc.scenario.weather import DEFAULT_START, prepare_weather
 from ghmpc.sim.openloop import initial_state
 from ghmpc.sim.simulator import PlantSimulator
@@ -72,6 +76,8 @@ def run(economics: Economics, limits: Limits, steps: int,
     mpc.reset(x, np.zeros(4))
     times, iterations, handed = [], [], 0
     start_pr, start_du = [], []
+    parts: dict[str, list[float]] = {name: [] for name in PARTS}
+    sqp_wall, glue = [], []
     sqp = mpc.solver  # the structured SQP (the fast path's first rung)
     for k in range(steps):
         fc = Forecast(D[k: k + N + 1], np.full(N + 1, 0.0612), np.full(N + 1, 200.0))
@@ -83,6 +89,11 @@ def run(economics: Economics, limits: Limits, steps: int,
             stats = sqp.stats()
             start_pr.append(float(stats["start_primal_residual"]))
             start_du.append(float(stats["start_dual_residual"]))
+            spent = stats["t_wall_parts"]
+            for name in PARTS:
+                parts[name].append(float(spent[name]))
+            sqp_wall.append(float(stats["t_wall_total"]))
+            glue.append(sqp_wall[-1] - sum(spent.values()))
         handed += k > 0 and "IPOPT after SQP" in dec.status
         x = sim.step(x, dec.u, D[k])
     hist = Counter(iterations[1:])
@@ -92,7 +103,12 @@ def run(economics: Economics, limits: Limits, steps: int,
             "ipopt_handovers": int(handed), "steps": steps,
             # the warm start's residuals (the shifted plan in the new horizon's problem)
             "start_primal_residual_median": float(np.median(start_pr)),
-            "start_dual_residual_median": float(np.median(start_du))}
+            "start_dual_residual_median": float(np.median(start_du)),
+            # the SQP's own wall time per step and where it went (StructuredSQP.stats()
+            # "t_wall_parts"; glue: the rest), medians over the steps after the first [ms]
+            "sqp_ms_median": 1e3 * float(np.median(sqp_wall)),
+            "parts_ms_median": {name: 1e3 * float(np.median(v)) for name, v in parts.items()},
+            "glue_ms_median": 1e3 * float(np.median(glue))}
 
 
 def main() -> None:

@@ -523,10 +523,22 @@ def sqp_limits_tables(d: Json) -> list[Table]:
              f"{fmt(v.get('start_primal_residual_median'), '.2g')} / "
              f"{fmt(v.get('start_dual_residual_median'), '.2g')}"]
             for name, v in (d.get("variants") or {}).items()]
-    return [("The fast path's steps by preset field",
-             ["variant", "median step [ms]", "steps in one SQP iteration",
-              "handed to IPOPT", "SQP iterations: steps",
-              "warm start's residuals, primal / dual (median)"], rows)]
+    tables: list[Table] = [("The fast path's steps by preset field",
+                            ["variant", "median step [ms]", "steps in one SQP iteration",
+                             "handed to IPOPT", "SQP iterations: steps",
+                             "warm start's residuals, primal / dual (median)"], rows)]
+    timed = {name: v for name, v in (d.get("variants") or {}).items()
+             if isinstance(v.get("parts_ms_median"), Mapping)}
+    if timed:
+        parts = list(next(iter(timed.values()))["parts_ms_median"])
+        tables.append((
+            "Where the SQP's time of a step goes (medians per step over the steps after the "
+            "first, ms; glue: the SQP's wall time less its timed parts)",
+            ["variant", "SQP", *parts, "glue"],
+            [[name, fmt(v.get("sqp_ms_median"), ".2f"),
+              *(fmt(v["parts_ms_median"].get(p), ".2f") for p in parts),
+              fmt(v.get("glue_ms_median"), ".2f")] for name, v in timed.items()]))
+    return tables
 
 
 def app_draw_tables(d: Json) -> list[Table]:
@@ -564,7 +576,7 @@ SECTIONS: dict[str, Section] = {
         "the paper preset, each one's economics with the other's limits, and the market preset "
         "with one limit field at the paper's value, and the market preset with the former row "
         "penalty: median step, SQP iterations, hand-overs to IPOPT, the warm start's "
-        "residuals.", sqp_limits_tables),
+        "residuals, and the SQP's time by part.", sqp_limits_tables),
     "runs": Section(
         "Whole commands", f"{_PY} benchmarks/bench_runs.py --skip-cold --fifteen-days",
         "Wall time of `ghmpc run` (1 and 15 days) and of `make run`'s league, each run as a "

@@ -13,7 +13,7 @@ from ghmpc.control.nmpc.ladder import Outcome
 from ghmpc.control.nmpc.settings import MPCSettings
 from ghmpc.model import GreenhouseModel
 from ghmpc.ocp import sqp_kernels
-from ghmpc.ocp.sqp import StructuredSQP
+from ghmpc.ocp.sqp import PARTS, StructuredSQP
 from ghmpc.scenario.weather import DEFAULT_START, prepare_weather
 from ghmpc.sim.openloop import initial_state
 from ghmpc.sim.simulator import PlantSimulator
@@ -169,6 +169,12 @@ def test_sqp_converges_back_to_its_solution_quadratically(setting):
     st = mpc.solver.stats()
     assert st["return_status"] == "Solve_Succeeded" and st["iter_count"] <= n_newton
     np.testing.assert_allclose(sol["x"], warm["x"], atol=1e-4)
+    # the solve's wall time by part: every part of a Newton step ran, within the total
+    parts = st["t_wall_parts"]
+    assert set(parts) == set(PARTS)
+    for name in ("evaluate", "hessian", "condense", "reduce", "hpipm", "residuals"):
+        assert parts[name] > 0.0, name
+    assert sum(parts.values()) <= st["t_wall_total"]
 
 
 def _capturing(model):

@@ -62,6 +62,11 @@ from ghmpc.ocp.feasibility import max_violation
 from ghmpc.ocp.nlp import HorizonParams
 from ghmpc.ocp.solvers import SQPOptions
 
+#: The parts of a solve that ``stats()["t_wall_parts"]`` times [s]; the rest of
+#: ``t_wall_total`` is the glue between them (numpy's small operations, the step's expansion).
+PARTS: tuple[str, ...] = ("evaluate", "hessian", "condense", "reduce", "convexify", "hpipm",
+                          "residuals", "sweep")
+
 #: What :meth:`StructuredSQP._evaluate` computes (the rest of its dict are its inputs).
 _EVALUATED: tuple[str, ...] = ("g", "jac", "cost", "grad", "tgrad", "thess")
 
@@ -141,6 +146,7 @@ class StructuredSQP:
                                      + [np.arange(n * blk, n * blk + nz)])
         self._build_qp()
         self._stats: dict[str, object] = {}
+        self._parts = dict.fromkeys(PARTS, 0.0)
         # numba's machine code loaded now (compiled on the first use on a machine, while the
         # C compiler runs): it cost the first step 0.2 s otherwise (measured)
         kernels.warm()
@@ -202,7 +208,18 @@ class StructuredSQP:
                                             {**opts, "hpipm": loose}))
 
     # ------------------------------------------------------------------ evaluation
+    def _timed(self, part: str, f: Callable[..., Any], *args: Any) -> Any:
+        """``f(*args)``, its wall time added to ``part`` of this solve's ``t_wall_parts``."""
+        t = time.perf_counter()
+        try:
+            return f(*args)
+        finally:
+            self._parts[part] += time.perf_counter() - t
+
     def _evaluate(self, w: np.ndarray, p: np.ndarray) -> dict[str, Any]:
+        return self._timed("evaluate", self._evaluate_now, w, p)
+
+    def _evaluate_now(self, w: np.ndarray, p: np.ndarray) -> dict[str, Any]:
         n, ny, ng = self.n, self.ny, self.ng
         Y = w[self._y_idx].T  # (ny, n)
         _, D, S, _ = self.params.unpack(p)
@@ -219,6 +236,9 @@ class StructuredSQP:
 
     def _hessian(self, ev: dict[str, Any], lam_g: np.ndarray) -> np.ndarray:
         """The stage Hessians of the Lagrangian, (n, ny, ny)."""
+        return self._timed("hessian", self._hessian_now, ev, lam_g)
+
+    def _hessian_now(self, ev: dict[str, Any], lam_g: np.ndarray) -> np.ndarray:
         n, ny = self.n, self.ny
         L = lam_g.reshape(n, self.ng).T
         H = self._hess_map(ev["Y"], ev["D"][:, :n], ev["S"], L)[0]
@@ -257,15 +277,21 @@ class StructuredSQP:
         multipliers may fit the new point badly), and whether the estimate was taken."""
         if du <= self.opt.tol_du or not self.opt.estimate_multipliers:
             return lam_g, lam_x, du, False
-        lg_e, lx_e = self._multiplier_estimate(ev, lam_g, lam_x, w, lbx, ubx)
+        lg_e, lx_e = self._timed("residuals", self._multiplier_estimate, ev, lam_g, lam_x, w,
+                                 lbx, ubx)
         _, du_e = self._residuals(w, ev, lg_e, lx_e, lbx, ubx, lbg, ubg)
         if du_e < du:
             return lg_e, lx_e, du_e, True
         return lam_g, lam_x, du, False
 
-    def _residuals(self, w: np.ndarray, ev: dict[str, Any], lam_g: np.ndarray, lam_x: np.ndarray,
-                   lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray, ubg: np.ndarray,
-                   ) -> tuple[float, float]:
+    def _residuals(self, *args: Any) -> tuple[float, float]:
+        """The constraint violation and the stationarity residual at ``w`` (the arguments of
+        :meth:`_residuals_now`)."""
+        return self._timed("residuals", self._residuals_now, *args)
+
+    def _residuals_now(self, w: np.ndarray, ev: dict[str, Any], lam_g: np.ndarray,
+                       lam_x: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
+                       ubg: np.ndarray) -> tuple[float, float]:
         g = ev["g"]
         pr = max(float(np.max(np.maximum(lbg - g, 0.0), initial=0.0)),
                  float(np.max(np.maximum(g - ubg, 0.0), initial=0.0)),
@@ -281,6 +307,7 @@ class StructuredSQP:
     def __call__(self, *, x0: Any, p: Any, lbx: Any, ubx: Any, lbg: Any, ubg: Any,
                  lam_x0: Any = None, lam_g0: Any = None) -> dict[str, Any]:
         t0 = time.perf_counter()
+        self._parts = dict.fromkeys(PARTS, 0.0)
         opt = self.opt
         w = np.array(x0, float).ravel().copy()
         p = np.asarray(p, float).ravel()
@@ -384,6 +411,8 @@ class StructuredSQP:
             # the residuals of the starting point (a shifted plan: how far the new horizon's
             # problem moved its optimum)
             "start_primal_residual": pr_start, "start_dual_residual": du_start,
+            # where the wall time went (PARTS; the rest is glue)
+            "t_wall_parts": dict(self._parts),
         }
         f = self._objective(ev) if ev is not None else np.nan
         g = ev["g"] if ev is not None else np.full(self.n * self.ng, np.nan)
@@ -439,7 +468,8 @@ class StructuredSQP:
         E = np.ascontiguousarray(ev["jac"][:, :n_eq, :])
         e = np.ascontiguousarray(ev["g"].reshape(n, ng)[:, :n_eq])
         try:
-            dr = kernels.feasibility_sweep(E, e, self.nz, self.ns, *self._blocks)
+            dr = self._timed("sweep", kernels.feasibility_sweep, E, e, self.nz, self.ns,
+                             *self._blocks)
         except Exception:  # a singular E_r (numba raises LinAlgError or ValueError)
             return None
         if not np.all(np.isfinite(dr)):
@@ -486,12 +516,13 @@ class StructuredSQP:
         if mode == "riccati" and active is not None:
             c = np.ascontiguousarray
             Hr, gr, Ht, AB, b = c(Hr), c(gr), c(Ht), c(AB), c(b)
-            Hs, gs, shift, n_flat = kernels.shift_curvature(Hr, Ht, gr, AB, b, nz,
-                                                            self.opt.min_eig, active)
+            Hs, gs, shift, n_flat = self._timed("convexify", kernels.shift_curvature, Hr, Ht,
+                                                gr, AB, b, nz, self.opt.min_eig, active)
             if n_flat and rows_at is not None and rows_at.any() and self.opt.row_penalty > 0:
-                Hp, gp = self._row_penalty(Hr, gr, Gr, g_in, lbg, ubg, rows_at)
-                Hs, gs, shift, _ = kernels.shift_curvature(Hp, Ht, gp, AB, b, nz,
-                                                           self.opt.min_eig, active)
+                Hp, gp = self._timed("convexify", self._row_penalty, Hr, gr, Gr, g_in, lbg,
+                                     ubg, rows_at)
+                Hs, gs, shift, _ = self._timed("convexify", kernels.shift_curvature, Hp, Ht,
+                                               gp, AB, b, nz, self.opt.min_eig, active)
             Hr, gr = Hs, gs
             Ht = self.opt.min_eig * np.eye(nz)  # the terminal curvature is shifted into N-1
         else:
@@ -513,7 +544,7 @@ class StructuredSQP:
         st: dict[str, Any] = {}
         for qp in (self._qp, self._qp_retry):
             try:
-                x_qp, _, lam_a, lam_xq = qp(*qp_in)
+                x_qp, _, lam_a, lam_xq = self._timed("hpipm", qp, *qp_in)
             except RuntimeError:
                 return None
             st = qp.stats()
@@ -554,13 +585,15 @@ class StructuredSQP:
         E, G = J[:, :n_eq, :], J[:, n_eq:, :]
         # 1. condense: dr = M ds + m from E_s ds + E_r dr + e = 0
         try:
-            M, m, Er_inv, Er_diag = kernels.condense(
-                np.ascontiguousarray(E), np.ascontiguousarray(gv[:, :n_eq]), ns, *self._blocks)
+            M, m, Er_inv, Er_diag = self._timed(
+                "condense", kernels.condense, np.ascontiguousarray(E),
+                np.ascontiguousarray(gv[:, :n_eq]), ns, *self._blocks)
         except Exception:  # a singular E_r (numba raises LinAlgError or ValueError)
             return None
         # 2. the reduced Hessian and gradient, the inequality rows in (z_k, q_k)
         c = np.ascontiguousarray
-        Hr, gr, Gr, g_in = kernels.reduce(c(H), c(ev["grad"]), c(G), c(gv[:, n_eq:]), M, m)
+        Hr, gr, Gr, g_in = self._timed("reduce", kernels.reduce, c(H), c(ev["grad"]), c(G),
+                                       c(gv[:, n_eq:]), M, m)
         AB = M[:, -nz:, :]  # dz_{k+1} = [A B] ds_k + b_k
         b = m[:, -nz:]
         if self._terminal is not None:
