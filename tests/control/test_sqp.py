@@ -90,7 +90,9 @@ def test_sqp_at_its_iteration_cap_hands_the_step_to_ipopt(setting):
     from dataclasses import replace
 
     model, D, x0 = setting
-    mpc = _mpc(model, "hpipm")
+    # the whole plan shifted (warm_end 0): a start that needs more than one SQP iteration,
+    # so that max_iter 1 stops the SQP short of the tolerance
+    mpc = _mpc(model, "hpipm", warm_end=0)
     mpc.reset(x0, np.zeros(4))
     x1 = _next_state(model, D, x0, mpc.decide(0, x0, _forecast(D, 0)))
     mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)
@@ -296,7 +298,9 @@ def test_a_failed_warm_hand_over_tries_ipopt_from_the_shifted_guess(setting):
     from dataclasses import replace
 
     model, D, x0 = setting
-    mpc = _mpc(model, "hpipm")
+    # the whole plan shifted (warm_end 0): a start that needs more than one SQP iteration,
+    # so that max_iter 1 stops the SQP short of the tolerance
+    mpc = _mpc(model, "hpipm", warm_end=0)
     mpc.reset(x0, np.zeros(4))
     x1 = _next_state(model, D, x0, mpc.decide(0, x0, _forecast(D, 0)))
     mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)  # the SQP hands the step over
@@ -428,7 +432,9 @@ def test_ipopt_instances_are_built_on_first_use_and_only_the_fallback_expanded(s
     from dataclasses import replace
 
     model, D, x0 = setting
-    mpc = _mpc(model, "hpipm")
+    # the whole plan shifted (warm_end 0): a start that needs more than one SQP iteration,
+    # so that max_iter 1 stops the SQP short of the tolerance
+    mpc = _mpc(model, "hpipm", warm_end=0)
     mpc.reset(x0, np.zeros(4))
     # the SQP stops short of the tolerance: IPOPT starts the run, then takes the step over
     mpc.solver.opt = replace(mpc.solver.opt, max_iter=1)
@@ -577,3 +583,44 @@ def test_a_nan_in_a_jacobian_stops_the_sqp_as_an_invalid_number(setting):
     assert mpc.solver.stats()["return_status"] == "Invalid_Number_Detected"
     assert "IPOPT after SQP: Invalid_Number_Detected" in dec.status
     assert dec.converged and np.all(np.isfinite(dec.u))
+
+
+def _start_residuals(model, D, x0, warm_end, steps=6):
+    """The market preset's closed loop on the fast path: per step after the first two, the
+    SQP's start residual (the larger of primal and dual) and its iterations."""
+    mpc = EconomicMPC(model, MPCSettings(horizon=N, dt=DT, warm_end=warm_end))
+    mpc.reset(x0, np.zeros(4))
+    plant, x, out = PlantSimulator(model, DT), x0, []
+    for k in range(steps):
+        dec = mpc.decide(k, x, _forecast(D, k))
+        st = mpc.solver.stats()
+        if k >= 2:
+            out.append((max(st["start_primal_residual"], st["start_dual_residual"]),
+                        st["iter_count"]))
+        x = plant.step(x, dec.u, D[k])
+    return mpc, out
+
+
+def test_the_warm_start_keeps_the_plans_end_at_the_end(setting):
+    """The plan's last interval stays at the horizon's end, moved by the plan's drift over the
+    interval repeated before it, the rest shifted by one: the market preset's plans end in an
+    arc that every plan has again, and this start is nearer the next optimum than the whole
+    plan shifted (docs/control.md, "The warm start")."""
+    model, D, x0 = setting
+    mpc, kept = _start_residuals(model, D, x0, warm_end=1)
+    _, shifted = _start_residuals(model, D, x0, warm_end=0)
+    # (measured: 0.24 against 1.06, one SQP iteration a step against two)
+    assert np.median([r for r, _ in kept]) < 0.5 * np.median([r for r, _ in shifted])
+    assert sum(i for _, i in kept) < sum(i for _, i in shifted)
+    # the layout of the start: shifted stages, the repeated one, the kept end joined to it
+    lay, old = mpc.ocp.layout, mpc._warm["x"]
+    new = mpc._shifted_warm()["x"]
+    for k in range(N - 2):
+        np.testing.assert_array_equal(new[lay.z(k)], old[lay.z(k + 1)])
+        np.testing.assert_array_equal(new[lay.w(k)], old[lay.w(k + 1)])
+    drift = old[lay.z(N - 1)][:11] - old[lay.z(N - 2)][:11]
+    np.testing.assert_allclose(new[lay.z(N - 2)][:11], old[lay.z(N - 1)][:11], atol=1e-12)
+    for k in (N - 1, N):
+        np.testing.assert_allclose(new[lay.z(k)][:11], old[lay.z(k)][:11] + drift, atol=1e-12)
+    np.testing.assert_array_equal(new[lay.w(N - 1)][: lay.nu + lay.n_s],
+                                  old[lay.w(N - 1)][: lay.nu + lay.n_s])

@@ -114,9 +114,36 @@ class EconomicMPC:
 
     @property
     def _shifted_stages(self) -> int | None:
-        """The stages a warm start shifts by one: all (None), or a day-ahead horizon's fine
-        ones, whose coarse stages, a step later, are nearly where they were."""
-        return self.settings.horizon if self.ocp.multirate else None
+        """The stages a warm start shifts by one: a day-ahead horizon's fine ones, whose
+        coarse stages, a step later, are nearly where they were; else all but the plan's
+        last ``warm_end`` (:attr:`MPCSettings.warm_end`), or all (None)."""
+        if self.ocp.multirate:
+            return self.settings.horizon
+        kept = min(self.settings.warm_end, self.settings.horizon - 1)
+        return self.settings.horizon - kept if kept else None
+
+    def _shifted_warm(self) -> dict[str, np.ndarray]:
+        """The previous plan and its multipliers one step on (docs/control.md, "The warm
+        start"): shifted by one interval, the last of the shifted stages repeated; the plan's
+        last ``warm_end`` intervals stay at the horizon's end, their states moved by the
+        plan's drift over the repeated interval, so that they join it."""
+        assert self._warm is not None
+        lay, stages = self.ocp.layout, self._shifted_stages
+        step = lay.nz + lay.nw_stage
+        out = {key: _shift(val, step if key != "lam_g" else self.ocp.ng_stage, stages)
+               for key, val in self._warm.items()}
+        if stages is not None and not self.ocp.multirate:
+            old, x = self._warm["x"], out["x"]
+            # the repeated stage starts where its copy ended: every later state by as much
+            drift = old[lay.z(stages)][:N_X] - old[lay.z(stages - 1)][:N_X]
+            points = lay.n_coll // N_X
+            for k in range(stages - 1, lay.n + 1):
+                start = lay.z(k).start
+                x[start: start + N_X] += drift
+                if k < lay.n and points:
+                    coll = lay.w(k).start + lay.collocation.start
+                    x[coll: coll + lay.n_coll] += np.tile(drift, points)
+        return out
 
     def describe_horizon(self) -> str:
         """The horizon's grid in words (:meth:`MPCSettings.describe_grid`), for reports."""
@@ -152,13 +179,13 @@ class EconomicMPC:
         if self._warm is None:
             args["x0"] = ocp.initial_guess(z0, D, self._u_prev)
         else:
-            step, fine = lay.nz + lay.nw_stage, self._shifted_stages
-            w0 = _shift(self._warm["x"], step, fine)
+            shifted = self._shifted_warm()
+            w0 = shifted["x"]
             w0[lay.z(0)] = z0
             args["x0"] = w0
             if self.settings.solver != "ipopt":
-                args["lam_x0"] = _shift(self._warm["lam_x"], step, fine)
-                args["lam_g0"] = _shift(self._warm["lam_g"], ocp.ng_stage, fine)
+                args["lam_x0"] = shifted["lam_x"]
+                args["lam_g0"] = shifted["lam_g"]
         t_wall, t_cpu = time.perf_counter(), time.process_time()
         out = self.ladder.solve(args, self._warm is not None,
                                 lambda: ocp.initial_guess(z0, D, self._u_prev))
@@ -191,9 +218,7 @@ class EconomicMPC:
         if self._warm is not None:
             plan = self._warm["x"]
             u = np.clip(plan[lay.w(1)][:self.model.n_u] * 100.0, self.u_min, self.u_max)
-            step, fine = lay.nz + lay.nw_stage, self._shifted_stages
-            self._warm = {key: _shift(val, step if key != "lam_g" else self.ocp.ng_stage, fine)
-                          for key, val in self._warm.items()}
+            self._warm = self._shifted_warm()
         else:  # hold the last input, within the bounds (a u0 outside them made every later
             # step infeasible under a rate limit)
             u = np.clip(self._u_prev, self.u_min, self.u_max)

@@ -59,6 +59,11 @@ class MPCSettings:
     coarse_dt
         Length of the intervals beyond the first N of a day-ahead horizon, a whole multiple
         of ``dt``. [s]
+    warm_end
+        Intervals at the end of the previous plan that its warm start keeps at the end of the
+        horizon instead of shifting them (its end arc, which the next plan has again); 0
+        shifts the whole plan and repeats its last interval; at most ``horizon - 1`` are kept.
+        Not used by a day-ahead horizon, whose coarse intervals are kept. [-]
     substeps
         RK4 steps per interval (multiple shooting).
     transcription
@@ -98,6 +103,7 @@ class MPCSettings:
     dt: float = 120.0
     horizon_hours: float = 0.0
     coarse_dt: float = 3600.0
+    warm_end: int = 1
     substeps: int = 1
     transcription: Transcription = "collocation"
     solver: SolverName = "hpipm"
@@ -148,6 +154,8 @@ class MPCSettings:
             raise ParameterError("horizon", self.horizon, "a whole number of steps in [1, 500]")
         check_range("dt", self.dt, 1, 3600, unit="s")
         check_range("horizon_hours", self.horizon_hours, 0, 168, unit="h")
+        if not isinstance(self.warm_end, int | np.integer) or self.warm_end < 0:
+            raise ParameterError("warm_end", self.warm_end, "a whole number of intervals, at least 0")
         if self.horizon_hours:
             check_range("coarse_dt", self.coarse_dt, self.dt, 86400, unit="s")
             ratio = self.coarse_dt / self.dt
