@@ -4,7 +4,9 @@ seedlings, dt = 120 s, N = 30, the offline default weather, a flat 0.0612 EUR/kW
 first ``--steps`` steps, under the market preset, the paper preset, each preset's economics
 with the other's limits, and the market preset with one of its limit fields at the paper's
 value; and the market preset with the SQP's row penalty at its former 10
-(``SQPOptions.row_penalty``, 30 now). Recorded per variant: the median step time, the
+(``SQPOptions.row_penalty``, 30 now); and the market preset, and its variant with the paper's
+``price_rh_high``, with the whole plan shifted by the warm start (``MPCSettings.warm_end`` 0
+instead of 1). Recorded per variant: the median step time, the
 histogram of SQP iterations (the first step left out), the steps handed to IPOPT, and the
 median residuals of the SQP's starting point (the shifted previous plan: how far the new
 horizon's problem moved the optimum), and the SQP's wall time per step by part
@@ -47,28 +49,38 @@ DT, N = 120.0, 30
 FORMER_ROW_PENALTY = 10.0
 
 
-def variants() -> dict[str, tuple[Economics, Limits, float | None]]:
-    """Each variant's economics, limits and row penalty (None: the default)."""
+Variant = tuple[Economics, Limits, float | None, int | None]
+
+
+def variants() -> dict[str, Variant]:
+    """Each variant's economics, limits, row penalty and ``warm_end`` (None: the default)."""
     mk, pk = Economics.of_preset("market"), Economics.of_preset("paper")
     lm, lp = Limits.of_preset("market"), Limits.of_preset("paper")
-    out = {"market": (mk, lm, None), "paper": (pk, lp, None),
-           "market economics, paper limits": (mk, lp, None),
-           "paper economics, market limits": (pk, lm, None)}
+    out: dict[str, Variant] = {
+        "market": (mk, lm, None, None), "paper": (pk, lp, None, None),
+        "market economics, paper limits": (mk, lp, None, None),
+        "paper economics, market limits": (pk, lm, None, None)}
     for f in fields(Limits):
         if getattr(lm, f.name) != getattr(lp, f.name):
             out[f"market, paper {f.name}"] = (mk, replace(lm, **{f.name: getattr(lp, f.name)}),
-                                              None)
-    out[f"market, row penalty {FORMER_ROW_PENALTY:g}"] = (mk, lm, FORMER_ROW_PENALTY)
+                                              None, None)
+    out[f"market, row penalty {FORMER_ROW_PENALTY:g}"] = (mk, lm, FORMER_ROW_PENALTY, None)
+    # the whole plan shifted (MPCSettings.warm_end 0): what the end arc costs the warm start
+    out["market, warm_end 0"] = (mk, lm, None, 0)
+    out["market, paper price_rh_high, warm_end 0"] = (
+        mk, replace(lm, price_rh_high=lp.price_rh_high), None, 0)
     return out
 
 
 def run(economics: Economics, limits: Limits, steps: int,
-        row_penalty: float | None = None) -> dict[str, Any]:
+        row_penalty: float | None = None, warm_end: int | None = None) -> dict[str, Any]:
     model = GreenhouseModel()
     w = prepare_weather(model, DEFAULT_START, steps + N + 1, DT)
     D = w.matrix()
     x = initial_state(model, w, np.zeros(4), DT)
     st = MPCSettings(dt=DT, horizon=N)
+    if warm_end is not None:
+        st = replace(st, warm_end=warm_end)
     if row_penalty is not None:
         st = replace(st, sqp=replace(sqp_options(st), row_penalty=row_penalty))
     mpc = EconomicMPC(model, st, economics=economics, limits=limits)
@@ -116,8 +128,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=80)
     args = ap.parse_args()
     out: dict[str, Any] = {"variants": {}}
-    for name, (econ, lim, rho) in variants().items():
-        out["variants"][name] = row = run(econ, lim, args.steps, rho)
+    for name, (econ, lim, rho, keep) in variants().items():
+        out["variants"][name] = row = run(econ, lim, args.steps, rho, keep)
         print(f"{name:40s} {row['median_ms']:6.1f} ms  {row['iterations_histogram']}  "
               f"IPOPT {row['ipopt_handovers']}", flush=True)
     out["machine"] = machine_info()

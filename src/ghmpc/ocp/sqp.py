@@ -152,9 +152,12 @@ class StructuredSQP:
         kernels.warm()
         if compiling is not None:
             funcs, self.note = compiling.result()
-        self._stage_map = _Buffered(funcs[0].map(n))
-        self._hess_map = _Buffered(funcs[1].map(n))
-        self._terminal = _Buffered(funcs[2]) if terminal is not None else None
+        # fresh outputs per call: an evaluation's arrays outlive the next one (a swept or a
+        # shortened step is evaluated beside the iterate), and writing them in place saves
+        # copying them
+        self._stage_map = _Buffered(funcs[0].map(n), fresh=True)
+        self._hess_map = _Buffered(funcs[1].map(n), fresh=True)
+        self._terminal = _Buffered(funcs[2], fresh=True) if terminal is not None else None
 
     # ------------------------------------------------------------------ QP structure
     def _build_qp(self) -> None:
@@ -223,14 +226,14 @@ class StructuredSQP:
         n, ny, ng = self.n, self.ny, self.ng
         Y = w[self._y_idx].T  # (ny, n)
         _, D, S, _ = self.params.unpack(p)
-        g, jac, cost, grad = (a.copy() for a in self._stage_map(Y, D[:, :n], S))
+        g, jac, cost, grad = self._stage_map(Y, D[:, :n], S)
         out: dict[str, Any] = {
             "g": g,  # (ng, n) column-major: stage-wise, the NLP's row order
             "jac": jac.reshape(n, ny, ng).transpose(0, 2, 1),  # (n, ng, ny)
             "cost": cost, "grad": grad.reshape(n, ny),  # (n, ny)
             "Y": Y, "D": D, "S": S}
         if self._terminal is not None:
-            t, tg, th = (a.copy() for a in self._terminal(w[self.n * self._blk:], D[:, n]))
+            t, tg, th = self._terminal(w[self.n * self._blk:], D[:, n])
             out.update(t=float(t[0]), tgrad=tg, thess=th.reshape(self.nz, self.nz))
         return out
 
@@ -242,7 +245,7 @@ class StructuredSQP:
         n, ny = self.n, self.ny
         L = lam_g.reshape(n, self.ng).T
         H = self._hess_map(ev["Y"], ev["D"][:, :n], ev["S"], L)[0]
-        return H.reshape(n, ny, ny).copy()  # each block symmetric: the order does not matter
+        return H.reshape(n, ny, ny)  # each block symmetric: the order does not matter
 
     def _objective(self, ev: dict[str, Any]) -> float:
         return float(ev["cost"].sum()) + (float(ev["t"]) if self._terminal is not None else 0.0)
@@ -664,17 +667,22 @@ class StructuredSQP:
 class _Buffered:
     """A CasADi Function evaluated in place on numpy arrays (``Function.buffer``): converting
     its dense outputs to numpy cost more than evaluating them (3 ms against 0.4 ms per
-    horizon, measured). Outputs are reused: each call overwrites the previous results. The
-    buffer is made anew per call (36 us): HPIPM's interface returned the first QP's solution
-    again when one buffer was re-evaluated with new inputs."""
+    horizon, measured). Outputs are reused: each call overwrites the previous results; with
+    ``fresh``, each call writes new arrays, which stay the caller's. The buffer is made anew
+    per call (36 us): HPIPM's interface returned the first QP's solution again when one
+    buffer was re-evaluated with new inputs."""
 
-    def __init__(self, f: ca.Function) -> None:
+    def __init__(self, f: ca.Function, fresh: bool = False) -> None:
         self.f = f
+        self.fresh = fresh
         self._n_in = [f.nnz_in(i) for i in range(f.n_in())]
-        self.out = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        self._n_out = [f.nnz_out(i) for i in range(f.n_out())]
+        self.out = [np.zeros(k) for k in self._n_out]
         self._buf: Any = None
 
     def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
+        if self.fresh:
+            self.out = [np.empty(k) for k in self._n_out]
         buf, evaluate = self.f.buffer()
         keep = []
         for i, a in enumerate(args):
