@@ -113,26 +113,31 @@ class EconomicMPC:
                           for k in range(lay.n + 1)])
 
     @property
+    def _kept_end(self) -> int:
+        """The plan's last intervals a warm start keeps at the horizon's end
+        (:attr:`MPCSettings.warm_end`, at most N - 1); none on a day-ahead horizon."""
+        return 0 if self.ocp.multirate else min(self.settings.warm_end, self.settings.horizon - 1)
+
+    @property
     def _shifted_stages(self) -> int | None:
         """The stages a warm start shifts by one: a day-ahead horizon's fine ones, whose
-        coarse stages, a step later, are nearly where they were; else all but the plan's
-        last ``warm_end`` (:attr:`MPCSettings.warm_end`), or all (None)."""
+        coarse stages, a step later, are nearly where they were; else all but the kept end,
+        or all (None)."""
         if self.ocp.multirate:
             return self.settings.horizon
-        kept = min(self.settings.warm_end, self.settings.horizon - 1)
-        return self.settings.horizon - kept if kept else None
+        return self.settings.horizon - self._kept_end if self._kept_end else None
 
     def _shifted_warm(self) -> dict[str, np.ndarray]:
-        """The previous plan and its multipliers one step on (docs/control.md, "The warm
-        start"): shifted by one interval, the last of the shifted stages repeated; the plan's
-        last ``warm_end`` intervals stay at the horizon's end, their states moved by the
+        """The previous plan and its multipliers one step on (docs/control.md, "Economic
+        NMPC", item "Warm start"): shifted by one interval, the last of the shifted stages
+        repeated; the plan's kept end stays at the horizon's end, its states moved by the
         plan's drift over the repeated interval, so that they join it."""
         assert self._warm is not None
         lay, stages = self.ocp.layout, self._shifted_stages
         step = lay.nz + lay.nw_stage
         out = {key: _shift(val, step if key != "lam_g" else self.ocp.ng_stage, stages)
                for key, val in self._warm.items()}
-        if stages is not None and not self.ocp.multirate:
+        if self._kept_end and stages is not None:
             old, x = self._warm["x"], out["x"]
             # the repeated stage starts where its copy ended: every later state by as much
             drift = old[lay.z(stages)][:N_X] - old[lay.z(stages - 1)][:N_X]
