@@ -541,6 +541,17 @@ def sqp_limits_tables(d: Json) -> list[Table]:
     return tables
 
 
+def warm_end_tables(d: Json) -> list[Table]:
+    rows = [[case, keep, fmt(r.get("net_eur"), ".2f"), pct(r.get("converged_share"), ".2f"),
+             str(r.get("handed_to_ipopt", "–")), fmt(r.get("solve_median_ms"), ".1f"),
+             fmt(r.get("solver_cpu_s"), ".0f")]
+            for case, pair in (d.get("cases") or {}).items() for keep, r in pair.items()]
+    return [("Whole runs with the plan's end kept and with the whole plan shifted (two runs "
+             "at a time: the CPU seconds compare within a pair)",
+             ["case", "start", "net [EUR]", "converged", "handed to IPOPT",
+              "median solve [ms]", "solver CPU [s]"], rows)]
+
+
 def app_draw_tables(d: Json) -> list[Table]:
     what = {"length_flat": "house length, flat views (default)",
             "length_3d": "house length, 3-D view", "lettuce_price": "layer 4 lettuce price"}
@@ -577,6 +588,12 @@ SECTIONS: dict[str, Section] = {
         "with one limit field at the paper's value, and the market preset with the former row "
         "penalty: median step, SQP iterations, hand-overs to IPOPT, the warm start's "
         "residuals, and the SQP's time by part.", sqp_limits_tables),
+    "warm_end": Section(
+        "The warm start's kept end over whole runs",
+        f"{_PY} benchmarks/bench_warm_end.py --fifteen-days",
+        "`ghmpc run` of the NMPC with `warm_end` 1 (the default) and 0 (the whole plan "
+        "shifted): 3 days from 50 g/m² seedlings, corrected and faithful, and 15 days of the "
+        "default scenario.", warm_end_tables),
     "runs": Section(
         "Whole commands", f"{_PY} benchmarks/bench_runs.py --skip-cold --fifteen-days",
         "Wall time of `ghmpc run` (1 and 15 days) and of `make run`'s league, each run as a "
