@@ -49,6 +49,9 @@ CONFIGS = {
     # the day-ahead horizon (docs/control.md, "A day-ahead horizon"), fast path and IPOPT
     "fast_day": dict(horizon=30, horizon_hours=24.0),
     "ref_day": dict(horizon=30, horizon_hours=24.0, solver="ipopt"),
+    # the day-ahead horizon with its coarse intervals sliding with the present (the fine
+    # intervals' end) instead of fixed in time (MPCSettings.coarse_grid)
+    "fast_day_sliding": dict(horizon=30, horizon_hours=24.0, coarse_grid="sliding"),
     # the IPOPT reference path (`--solver ipopt`)
     "ref30": dict(horizon=30, solver="ipopt"),
     "ref60": dict(horizon=60, solver="ipopt"),
@@ -221,7 +224,8 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=240)
     ap.add_argument("--configs",
-                    default="fast30,ref30,fast60,ref60,fast_day,ref_day,fast30_generic")
+                    default="fast30,ref30,fast60,ref60,fast_day,ref_day,fast_day_sliding,"
+                            "fast30_generic")
     ap.add_argument("--one", help=argparse.SUPPRESS)  # one config, its JSON on stdout
     args = ap.parse_args()
     if args.one:

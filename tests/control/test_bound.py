@@ -56,7 +56,7 @@ def windowed():
 
 def test_no_controller_earns_more_than_the_bound(league):
     nets = {c: r.kpis["net"] for c, r in league.items()}
-    assert league["nempc-day"].kpis["meta"]["mpc_horizon"].endswith("(24.0 h)")
+    assert "(up to 24.0 h," in league["nempc-day"].kpis["meta"]["mpc_horizon"]
     for c in CONTROLLERS:
         assert nets["bound"] >= nets[c], nets
     # the solve improved on its first guess, the economic MPC's closed loop

@@ -25,7 +25,10 @@ def test_the_grid_is_n_fine_intervals_then_coarse_ones():
     s = MPCSettings(horizon=30, dt=120.0, horizon_hours=24.0)
     assert s.grid == (1,) * 30 + (30,) * 23
     assert (s.n_intervals, s.span_steps, s.multirate) == (53, 720, True)
-    assert s.describe_grid() == "30 x 120 s + 23 x 3600 s (24.0 h)"
+    assert s.describe_grid() == \
+        "30 x 120 s + 23 x 3600 s (up to 24.0 h, the coarse intervals fixed in time)"
+    sliding = MPCSettings(horizon=30, dt=120.0, horizon_hours=24.0, coarse_grid="sliding")
+    assert sliding.describe_grid() == "30 x 120 s + 23 x 3600 s (24.0 h)"
     assert s.tail_s == 0.0 and MPCSettings().tail_s == 1800.0  # no terminal value by default
     assert MPCSettings(horizon_hours=24.0, terminal_tail_s=600.0).tail_s == 600.0
     # a day-ahead horizon that does not end on a coarse interval ends past it
@@ -37,11 +40,26 @@ def test_the_grid_is_n_fine_intervals_then_coarse_ones():
         "30 x 120 s (1.0 h)"
 
 
+def test_a_fixed_coarse_grid_shortens_its_first_interval_step_by_step():
+    s = MPCSettings(horizon=30, dt=120.0, horizon_hours=24.0)
+    fine = (1,) * 30
+    assert s.grid_at(0) == s.grid
+    assert s.grid_at(1) == fine + (29,) + (30,) * 22
+    assert s.grid_at(29) == fine + (1,) + (30,) * 22
+    assert s.grid_at(30) == s.grid_at(60) == s.grid  # the next hour: the grid has rolled on
+    # the coarse boundaries stay where they were: the span falls by one step a step
+    assert [sum(s.grid_at(k)) for k in (0, 1, 29, 30)] == [720, 719, 691, 720]
+    sliding = MPCSettings(horizon=30, dt=120.0, horizon_hours=24.0, coarse_grid="sliding")
+    assert {sliding.grid_at(k) for k in range(31)} == {sliding.grid}
+    assert MPCSettings().grid_at(7) == (1,) * 30  # no coarse intervals: nothing to fix
+
+
 @pytest.mark.parametrize("bad, word", [
     ({"horizon_hours": 24.0, "coarse_dt": 1000.0}, "coarse_dt"),
     ({"horizon_hours": 24.0, "transcription": "multiple_shooting"}, "horizon_hours"),
     ({"horizon_hours": -1.0}, "horizon_hours"),
     ({"horizon_hours": 200.0}, "horizon_hours"),
+    ({"horizon_hours": 24.0, "coarse_grid": "clock"}, "coarse_grid"),
 ])
 def test_a_bad_day_ahead_setting_is_refused_by_name(bad, word):
     with pytest.raises(ParameterError, match=word):
@@ -138,6 +156,73 @@ def test_a_warm_start_shifts_the_fine_stages_and_keeps_the_coarse_ones():
     np.testing.assert_array_equal(_shift(vec, 2)[:-2], vec[2:])
 
 
+def _shifted_guesses(model, weather, coarse_grid, steps):
+    """A closed loop of the day-ahead MPC on ``coarse_grid``: each warm start's constraint
+    violation beyond the first stage (whose start is the measured state), each step's plan
+    and grid, and each step's iterations."""
+    import casadi as ca
+
+    mpc = EconomicMPC(model, MPCSettings(horizon=N, dt=DT, horizon_hours=HOURS,
+                                         coarse_grid=coarse_grid))
+    ocp = mpc.ocp
+    g_of = ca.Function("g", [ocp.nlp["x"], ocp.nlp["p"]], [ocp.nlp["g"]])
+    violations, plans, iterations = [], [], []
+    solve = mpc.ladder.solve
+
+    def watched(args, warm, cold):
+        if warm:
+            g = np.asarray(g_of(args["x0"], args["p"])).reshape(ocp.layout.n, -1)
+            lo, hi = (np.asarray(args[b]).reshape(g.shape) for b in ("lbg", "ubg"))
+            violations.append(np.maximum(np.maximum(lo - g, g - hi), 0.0)[1:].max())
+        return solve(args, warm, cold)
+
+    mpc.ladder.solve = watched
+    x = initial_state(model, weather, np.zeros(model.n_u), DT)
+    mpc.reset(x, np.zeros(model.n_u))
+    sim = PlantSimulator(model, DT, rtol=1e-8, atol=1e-8)
+    price = np.full(200, 0.25)
+    for k in range(steps):
+        dec = mpc.decide(k, x, _forecast(weather, k, mpc.horizon, price))
+        assert dec.converged, (k, dec.status)
+        plans.append(({key: v.copy() for key, v in mpc._warm.items()}, mpc._grid(k)))
+        iterations.append(dec.iterations)
+        x = sim.step(x, dec.u, weather.matrix()[k])
+    return mpc, np.array(violations), plans, iterations
+
+
+def test_a_fixed_coarse_grid_keeps_the_plan_where_it_was(model, weather):
+    """On the fixed grid the warm start carries every coarse interval but the first over as
+    it was, the first one's first step becomes the last fine interval, and the grid rolls on
+    once that interval is one step long: the new problem starts far nearer its solution than
+    on the sliding grid (whose coarse intervals each move by a step) and takes fewer
+    iterations (docs/control.md, "A day-ahead horizon")."""
+    steps = 15  # 12 steps of 5 min to the hour: one roll at step 12
+    mpc, fixed, plans, it_fixed = _shifted_guesses(model, weather, "fixed", steps)
+    _, sliding, _, it_sliding = _shifted_guesses(model, weather, "sliding", steps)
+    lay, fine = mpc.ocp.layout, N
+    assert [g[fine] for _, g in plans] == [12 - k % 12 for k in range(steps)]
+    mpc._warm = plans[4][0]  # the plan of step 4, moved on to step 5's grid
+    guess = mpc._shifted_fixed(plans[4][1], mpc._grid(5))
+    old = plans[4][0]["x"]
+    assert guess is not None
+    for k in range(fine + 1, lay.n):  # later coarse intervals as they were
+        np.testing.assert_array_equal(guess["x"][lay.z(k)], old[lay.z(k)])
+        np.testing.assert_array_equal(guess["x"][lay.w(k)], old[lay.w(k)])
+    # the new last fine interval runs the old first coarse one's inputs from its start
+    np.testing.assert_array_equal(guess["x"][lay.w(fine - 1)][: lay.nu],
+                                  old[lay.w(fine)][: lay.nu])
+    np.testing.assert_array_equal(guess["x"][lay.z(fine - 1)], old[lay.z(fine)])
+    assert mpc._shifted_fixed(plans[4][1], mpc._grid(7)) is None  # not the next step's grid
+    mpc._warm = plans[11][0]  # one step left in the first coarse interval: all shift by one
+    rolled = mpc._shifted_fixed(plans[11][1], mpc._grid(12))
+    assert rolled is not None
+    old = plans[11][0]["x"]
+    for k in range(fine, lay.n - 1):
+        np.testing.assert_array_equal(rolled["x"][lay.w(k)], old[lay.w(k + 1)])
+    assert np.median(fixed) < 0.25 * np.median(sliding), (fixed, sliding)
+    assert np.median(it_fixed[1:]) < np.median(it_sliding[1:])
+
+
 def test_the_day_ahead_mpc_runs_a_closed_loop(model, weather):
     from ghmpc.control.closed_loop import Series, run_closed_loop
 
@@ -179,7 +264,7 @@ def test_a_day_ahead_run_records_its_grid(tmp_path):
 
     s = RunSettings(days=0.02, horizon=10, horizon_hours=2.0, offline=True)
     run_scenario(s, tmp_path)
-    grid = "10 x 120 s + 2 x 3600 s (2.3 h)"
+    grid = "10 x 120 s + 2 x 3600 s (up to 2.3 h, the coarse intervals fixed in time)"
     kpis = json.loads((tmp_path / "kpis.json").read_text())
     assert kpis["meta"]["mpc_horizon"] == grid
     assert kpis["forecast"]["horizon_steps"] == 70

@@ -185,5 +185,16 @@ def lagrange_derivative(taus: tuple[float, ...], r: int, t: float) -> float:
     return total
 
 
+def lagrange_values(taus: tuple[float, ...], t: float) -> np.ndarray:
+    """The Lagrange basis polynomials on the nodes ``taus`` at ``t``: the weights that give a
+    polynomial through values at the nodes its value at ``t``."""
+    out = np.ones(len(taus))
+    for r, tr in enumerate(taus):
+        for m_, tm in enumerate(taus):
+            if m_ != r:
+                out[r] *= (t - tm) / (tr - tm)
+    return out
+
+
 __all__ = ["RADAU3", "Dims", "Step", "RK4Shooting", "RadauCollocation", "lagrange_derivative",
-           "make_transcription", "rk4_map"]
+           "lagrange_values", "make_transcription", "rk4_map"]

@@ -29,6 +29,7 @@ from ghmpc.control.nmpc.settings import MPCSettings
 from ghmpc.control.scaling import SCALING
 from ghmpc.errors import ParameterError, check_range
 from ghmpc.model.model import N_X, GreenhouseModel
+from ghmpc.ocp.transcription import RADAU3, lagrange_values
 
 log = logging.getLogger(__name__)
 
@@ -112,6 +113,10 @@ class EconomicMPC:
         return np.vstack([SCALING.to_physical(self._warm["x"][lay.z(k)][:N_X])
                           for k in range(lay.n + 1)])
 
+    def _grid(self, k: int) -> tuple[int, ...]:
+        """The grid of the solve at step ``k`` (:meth:`MPCSettings.grid_at`)."""
+        return self.settings.grid_at(k) if self.ocp.multirate else self.ocp.grid
+
     @property
     def _kept_end(self) -> int:
         """The plan's last intervals a warm start keeps at the horizon's end
@@ -127,12 +132,17 @@ class EconomicMPC:
             return self.settings.horizon
         return self.settings.horizon - self._kept_end if self._kept_end else None
 
-    def _shifted_warm(self) -> dict[str, np.ndarray]:
-        """The previous plan and its multipliers one step on (docs/control.md, "Economic
-        NMPC", item "Warm start"): shifted by one interval, the last of the shifted stages
-        repeated; the plan's kept end stays at the horizon's end, its states moved by the
-        plan's drift over the repeated interval, so that they join it."""
+    def _shifted_warm(self, k: int | None = None) -> dict[str, np.ndarray]:
+        """The previous plan and its multipliers one step on, to the solve at step ``k``
+        (docs/control.md, "Economic NMPC", item "Warm start"): shifted by one interval, the
+        last of the shifted stages repeated; the plan's kept end stays at the horizon's end,
+        its states moved by the plan's drift over the repeated interval, so that they join
+        it. A day-ahead horizon on a fixed coarse grid: :meth:`_shifted_fixed`."""
         assert self._warm is not None
+        if k is not None and self.ocp.multirate and self.settings.coarse_grid == "fixed":
+            shifted = self._shifted_fixed(self._grid(k - 1), self._grid(k))
+            if shifted is not None:
+                return shifted
         lay, stages = self.ocp.layout, self._shifted_stages
         step = lay.nz + lay.nw_stage
         out = {key: _shift(val, step if key != "lam_g" else self.ocp.ng_stage, stages)
@@ -148,6 +158,74 @@ class EconomicMPC:
                 if k < lay.n and points:
                     coll = lay.w(k).start + lay.collocation.start
                     x[coll: coll + lay.n_coll] += np.tile(drift, points)
+        return out
+
+    def _shifted_fixed(self, before: tuple[int, ...], now: tuple[int, ...]
+                       ) -> dict[str, np.ndarray] | None:
+        """The previous plan on the grid ``before`` moved to the next step's grid ``now``, both
+        with the coarse intervals fixed in time (:attr:`MPCSettings.coarse_grid`); None if
+        ``now`` does not follow ``before``. The fine stages shift by one. Where the first
+        coarse interval was longer than one step, its first step becomes the last fine
+        interval and the rest of it the first coarse one: their states are its collocation
+        polynomial's at their points, every later stage stays as it was. Where it was one
+        step, every stage shifts by one and the last is repeated, its states moved by the
+        plan's drift over it."""
+        assert self._warm is not None
+        lay, fine = self.ocp.layout, self.settings.horizon
+        n, nu = lay.n, lay.nu
+        first, steps = before[fine], now[fine]
+        step = lay.nz + lay.nw_stage
+        old = self._warm
+        if first == 1:
+            out = {key: _shift(val, step if key != "lam_g" else self.ocp.ng_stage)
+                   for key, val in old.items()}
+            x, xo = out["x"], old["x"]
+            drift = xo[lay.z(n)][:N_X] - xo[lay.z(n - 1)][:N_X]
+            end = lay.z(n).start
+            x[end: end + N_X] += drift
+            points = lay.n_coll // N_X
+            if points:
+                c0 = lay.w(n - 1).start + lay.collocation.start
+                x[c0: c0 + lay.n_coll] += np.tile(drift, points)
+            return out
+        if steps != first - 1:
+            return None
+        out = {key: _shift(val, step if key != "lam_g" else self.ocp.ng_stage, fine)
+               for key, val in old.items()}
+        x, xo = out["x"], old["x"]
+        points = lay.n_coll // N_X
+        coll = lay.collocation
+        # the old first coarse interval's polynomial through its start, collocation points
+        # and end, on its own time (0 at its start, 1 at its end)
+        nodes = (0.0,) + RADAU3[:points] + (1.0,)
+        values = np.vstack([xo[lay.z(fine)][:N_X]]
+                           + [xo[lay.w(fine)][coll][i * N_X: (i + 1) * N_X]
+                              for i in range(points)]
+                           + [xo[lay.z(fine + 1)][:N_X]])
+
+        def at(t: float) -> np.ndarray:
+            return np.asarray(lagrange_values(nodes, t) @ values)
+
+        cut = 1.0 / first  # where its first step ends
+        last = fine - 1  # the new last fine interval
+        x[lay.z(last)] = xo[lay.z(fine)]
+        w_last, w_first = lay.w(last).start, lay.w(fine).start
+        x[w_last: w_last + nu] = xo[lay.w(fine)][:nu]
+        z_f = lay.z(fine)
+        x[z_f.start: z_f.start + N_X] = at(cut)
+        if lay.nz > N_X:  # the input before the first coarse interval: the last fine one's
+            x[z_f.start + N_X: z_f.stop] = xo[lay.w(fine)][:nu]
+        for i, tau in enumerate(RADAU3[:points]):
+            a = w_last + coll.start + i * N_X
+            x[a: a + N_X] = at(tau * cut)
+            b = w_first + coll.start + i * N_X
+            x[b: b + N_X] = at(cut + tau * (1.0 - cut))
+        # a stage's terms are per its length (its costs, its rows' multipliers; the rows that
+        # carry the previous input excepted): the shortened interval's multipliers shrink
+        ng = self.ocp.ng_stage
+        head = lay.nz - N_X
+        out["lam_g"][fine * ng + head: (fine + 1) * ng] *= 1.0 - cut
+        out["lam_x"][lay.w(fine)] *= 1.0 - cut
         return out
 
     def describe_horizon(self) -> str:
@@ -171,7 +249,8 @@ class EconomicMPC:
         z0 = ocp.state_variable(SCALING.to_scaled(x), self._u_prev / 100.0)
         signals = ocp.ledger.stage_params
         S = signals.pack({name: forecast.signal(name) for name in signals.names}, span)
-        D, S = ocp.stage_data(D[: span + 1], S)
+        grid = self._grid(k)
+        D, S = ocp.stage_data(D[: span + 1], S, grid)
         p = ocp.params.pack(z0, D.T, S, self._u_prev / 100.0)
         if not np.all(np.isfinite(p)):
             return self._fallback(k, "NaN in forecast or state", 0.0, 0.0, 0)
@@ -182,9 +261,9 @@ class EconomicMPC:
         args: dict[str, object] = {"p": p, "lbx": lbw, "ubx": ubw, "lbg": ocp.lbg,
                                    "ubg": ocp.ubg}
         if self._warm is None:
-            args["x0"] = ocp.initial_guess(z0, D, self._u_prev)
+            args["x0"] = ocp.initial_guess(z0, D, self._u_prev, grid=grid)
         else:
-            shifted = self._shifted_warm()
+            shifted = self._shifted_warm(k)
             w0 = shifted["x"]
             w0[lay.z(0)] = z0
             args["x0"] = w0
@@ -193,7 +272,7 @@ class EconomicMPC:
                 args["lam_g0"] = shifted["lam_g"]
         t_wall, t_cpu = time.perf_counter(), time.process_time()
         out = self.ladder.solve(args, self._warm is not None,
-                                lambda: ocp.initial_guess(z0, D, self._u_prev))
+                                lambda: ocp.initial_guess(z0, D, self._u_prev, grid=grid))
         wall, cpu = time.perf_counter() - t_wall, time.process_time() - t_cpu
         if not out.usable or out.sol is None:
             return self._fallback(k, out.status, wall, cpu, out.iterations)
@@ -223,7 +302,7 @@ class EconomicMPC:
         if self._warm is not None:
             plan = self._warm["x"]
             u = np.clip(plan[lay.w(1)][:self.model.n_u] * 100.0, self.u_min, self.u_max)
-            self._warm = self._shifted_warm()
+            self._warm = self._shifted_warm(k)
         else:  # hold the last input, within the bounds (a u0 outside them made every later
             # step infeasible under a rate limit)
             u = np.clip(self._u_prev, self.u_min, self.u_max)

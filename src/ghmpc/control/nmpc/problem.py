@@ -96,23 +96,25 @@ class EconomicOCP:
     def multirate(self) -> bool:
         return any(g != 1 for g in self.grid)
 
-    def stage_data(self, D: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def stage_data(self, D: np.ndarray, S: np.ndarray, grid: tuple[int, ...] | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
         """The stages' disturbances (N + 1, nd) and signals (n_s, N) from a forecast's
         rows at every step of ``dt``: ``D`` (span + 1, nd) and the ledger's signals ``S``
         (n_ledger, span). A coarse interval takes the mean of the rows it covers (the
         energy an hour's sun brings, the price an hour's kWh pays); a day-ahead stage's
-        signals end with its length."""
+        signals end with its length. ``grid``: the step's own (:meth:`MPCSettings.grid_at`),
+        by default :attr:`grid`."""
         if not self.multirate:
             return D, S
-        grid = np.asarray(self.grid)
-        starts = np.r_[0, np.cumsum(grid)]
-        Ds = np.empty((grid.size + 1, D.shape[1]))
-        Ss = np.empty((S.shape[0] + 1, grid.size))
+        lengths = np.asarray(self.grid if grid is None else grid)
+        starts = np.r_[0, np.cumsum(lengths)]
+        Ds = np.empty((lengths.size + 1, D.shape[1]))
+        Ss = np.empty((S.shape[0] + 1, lengths.size))
         for k, (a, b) in enumerate(zip(starts[:-1], starts[1:], strict=True)):
             Ds[k] = D[a] if b - a == 1 else D[a:b].mean(axis=0)
             Ss[:-1, k] = S[:, a] if b - a == 1 else S[:, a:b].mean(axis=1)
         Ds[-1] = D[starts[-1]]
-        Ss[-1] = grid
+        Ss[-1] = lengths
         return Ds, Ss
 
     @property
@@ -129,14 +131,16 @@ class EconomicOCP:
         return np.r_[z, v] if self.prev_in_state else np.asarray(z, float).copy()
 
     def initial_guess(self, z0: np.ndarray, D: np.ndarray, u_prev: np.ndarray,
-                      inputs: np.ndarray | None = None, states: np.ndarray | None = None
-                      ) -> np.ndarray:
+                      inputs: np.ndarray | None = None, states: np.ndarray | None = None,
+                      grid: tuple[int, ...] | None = None) -> np.ndarray:
         """A dynamically consistent first guess: the discrete model rolled out from ``z0``
         with the previous input ``u_prev`` [%] held, or with the (N, n_u) ``inputs`` [%] of
         each interval (collocation points filled by RK4 from the interval start); with the
         (N + 1, 11) scaled ``states`` of a trajectory those inputs drove, each interval starts
-        from its state instead of the roll-out's (no drift over a long horizon)."""
+        from its state instead of the roll-out's (no drift over a long horizon). ``grid``: the
+        intervals' lengths, by default :attr:`grid`."""
         lay = self.layout
+        grid = self.grid if grid is None else grid
         w = np.zeros(lay.size)
         v = np.clip(u_prev / 100.0, 0, 1)
         x = z0[:N_X].copy()
@@ -150,7 +154,7 @@ class EconomicOCP:
                 if states is not None:
                     x = np.asarray(states[k], float)
                     w[lay.z(k)][:N_X] = x
-                coll, x = (self.transcription.first_guess(x, v, D[k], self.grid[k])
+                coll, x = (self.transcription.first_guess(x, v, D[k], grid[k])
                            if self.multirate else self.transcription.first_guess(x, v, D[k]))
                 if lay.n_coll:
                     wk[lay.collocation] = coll

@@ -59,11 +59,19 @@ class MPCSettings:
     coarse_dt
         Length of the intervals beyond the first N of a day-ahead horizon, a whole multiple
         of ``dt``. [s]
+    coarse_grid
+        Where a day-ahead horizon's coarse intervals lie from one step to the next: ``fixed``
+        (default): in time, their boundaries every ``coarse_dt`` from where the first step put
+        them, so that the first coarse interval shortens by ``dt`` each step and, once it is
+        a single ``dt``, joins the fine ones and the next coarse interval is added at the end
+        (the horizon spans ``coarse_dt - dt`` less at most); ``sliding``: they begin where the
+        fine ones end at every step (the horizon's span fixed).
     warm_end
         Intervals at the end of the previous plan that its warm start keeps at the end of the
         horizon instead of shifting them (its end arc, which the next plan has again); 0
         shifts the whole plan and repeats its last interval; at most ``horizon - 1`` are kept.
-        Not used by a day-ahead horizon, whose coarse intervals are kept. [-]
+        Not used by a day-ahead horizon (see ``coarse_grid`` and docs/control.md, "A day-ahead
+        horizon", for its warm start). [-]
     substeps
         RK4 steps per interval (multiple shooting).
     transcription
@@ -103,6 +111,7 @@ class MPCSettings:
     dt: float = 120.0
     horizon_hours: float = 0.0
     coarse_dt: float = 3600.0
+    coarse_grid: Literal["fixed", "sliding"] = "fixed"
     warm_end: int = 1
     substeps: int = 1
     transcription: Transcription = "collocation"
@@ -162,6 +171,8 @@ class MPCSettings:
             if abs(ratio - round(ratio)) > 1e-9:
                 raise ParameterError("coarse_dt", self.coarse_dt,
                                      f"a whole multiple of dt = {self.dt:g} s")
+            if self.coarse_grid not in ("fixed", "sliding"):
+                raise ParameterError("coarse_grid", self.coarse_grid, "'fixed' or 'sliding'")
             if self.transcription != "collocation":
                 raise ParameterError("horizon_hours", self.horizon_hours, "0 with "
                                      f"{self.transcription}", "a day-ahead horizon needs "
@@ -217,6 +228,17 @@ class MPCSettings:
         steps = round(self.coarse_dt / self.dt)
         return fine + (steps,) * math.ceil(rest / self.coarse_dt - 1e-9)
 
+    def grid_at(self, k: int) -> tuple[int, ...]:
+        """The grid of the solve at step ``k`` of a run (:attr:`grid` at ``k = 0``): with a
+        ``fixed`` coarse grid, the first coarse interval is ``coarse_dt / dt - k mod (coarse_dt
+        / dt)`` steps of ``dt`` long."""
+        grid = self.grid
+        if self.coarse_grid != "fixed" or len(grid) <= self.horizon:
+            return grid
+        steps = grid[self.horizon]
+        first = steps - int(k) % steps
+        return grid[: self.horizon] + (first,) + grid[self.horizon + 1:]
+
     @property
     def multirate(self) -> bool:
         """Whether the horizon has intervals longer than ``dt``."""
@@ -233,12 +255,16 @@ class MPCSettings:
         return sum(self.grid)
 
     def describe_grid(self) -> str:
-        """The horizon's grid in words, for reports: ``30 x 120 s + 23 x 3600 s (24.0 h)``."""
+        """The horizon's grid in words, for reports: ``30 x 120 s + 23 x 3600 s (up to 24.0 h,
+        the coarse intervals fixed in time)``."""
         grid = self.grid
         parts = [f"{self.horizon} x {self.dt:g} s"]
         if self.multirate:
             parts.append(f"{len(grid) - self.horizon} x {self.coarse_dt:g} s")
-        return f"{' + '.join(parts)} ({self.span_steps * self.dt / 3600:.1f} h)"
+        span = f"{self.span_steps * self.dt / 3600:.1f} h"
+        if self.multirate and self.coarse_grid == "fixed":
+            span = f"up to {span}, the coarse intervals fixed in time"
+        return f"{' + '.join(parts)} ({span})"
 
     @property
     def tail_s(self) -> float:
