@@ -60,6 +60,7 @@ def test_a_fixed_coarse_grid_shortens_its_first_interval_step_by_step():
     ({"horizon_hours": -1.0}, "horizon_hours"),
     ({"horizon_hours": 200.0}, "horizon_hours"),
     ({"horizon_hours": 24.0, "coarse_grid": "clock"}, "coarse_grid"),
+    ({"coarse_grid": "clock"}, "coarse_grid"),  # a controller option, checked without H too
 ])
 def test_a_bad_day_ahead_setting_is_refused_by_name(bad, word):
     with pytest.raises(ParameterError, match=word):

@@ -165,14 +165,14 @@ class MPCSettings:
         check_range("horizon_hours", self.horizon_hours, 0, 168, unit="h")
         if not isinstance(self.warm_end, int | np.integer) or self.warm_end < 0:
             raise ParameterError("warm_end", self.warm_end, "a whole number of intervals, at least 0")
+        if self.coarse_grid not in ("fixed", "sliding"):
+            raise ParameterError("coarse_grid", self.coarse_grid, "'fixed' or 'sliding'")
         if self.horizon_hours:
             check_range("coarse_dt", self.coarse_dt, self.dt, 86400, unit="s")
             ratio = self.coarse_dt / self.dt
             if abs(ratio - round(ratio)) > 1e-9:
                 raise ParameterError("coarse_dt", self.coarse_dt,
                                      f"a whole multiple of dt = {self.dt:g} s")
-            if self.coarse_grid not in ("fixed", "sliding"):
-                raise ParameterError("coarse_grid", self.coarse_grid, "'fixed' or 'sliding'")
             if self.transcription != "collocation":
                 raise ParameterError("horizon_hours", self.horizon_hours, "0 with "
                                      f"{self.transcription}", "a day-ahead horizon needs "
