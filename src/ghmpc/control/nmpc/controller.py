@@ -144,21 +144,34 @@ class EconomicMPC:
             if shifted is not None:
                 return shifted
         lay, stages = self.ocp.layout, self._shifted_stages
-        step = lay.nz + lay.nw_stage
-        out = {key: _shift(val, step if key != "lam_g" else self.ocp.ng_stage, stages)
-               for key, val in self._warm.items()}
+        out = self._shift_plan(stages)
         if self._kept_end and stages is not None:
-            old, x = self._warm["x"], out["x"]
+            old = self._warm["x"]
             # the repeated stage starts where its copy ended: every later state by as much
             drift = old[lay.z(stages)][:N_X] - old[lay.z(stages - 1)][:N_X]
-            points = lay.n_coll // N_X
-            for k in range(stages - 1, lay.n + 1):
-                start = lay.z(k).start
-                x[start: start + N_X] += drift
-                if k < lay.n and points:
-                    coll = lay.w(k).start + lay.collocation.start
-                    x[coll: coll + lay.n_coll] += np.tile(drift, points)
+            self._move_states(out["x"], drift, stages - 1, stages - 1)
         return out
+
+    def _shift_plan(self, stages: int | None) -> dict[str, np.ndarray]:
+        """The previous plan and its multipliers shifted by one stage (:func:`_shift`)."""
+        assert self._warm is not None
+        block = self.ocp.layout.nz + self.ocp.layout.nw_stage
+        return {key: _shift(val, block if key != "lam_g" else self.ocp.ng_stage, stages)
+                for key, val in self._warm.items()}
+
+    def _move_states(self, x: np.ndarray, drift: np.ndarray, first_state: int,
+                     first_points: int) -> None:
+        """``drift`` added, in place, to the states of ``x`` from node ``first_state`` to the
+        horizon's end and to the collocation states of the stages from ``first_points`` on."""
+        lay = self.ocp.layout
+        points = lay.n_coll // N_X
+        for k in range(first_state, lay.n + 1):
+            start = lay.z(k).start
+            x[start: start + N_X] += drift
+        if points:  # collocation (none for shooting)
+            for k in range(first_points, lay.n):
+                coll = lay.w(k).start + lay.collocation.start
+                x[coll: coll + lay.n_coll] += np.tile(drift, points)
 
     def _shifted_fixed(self, before: tuple[int, ...], now: tuple[int, ...]
                        ) -> dict[str, np.ndarray] | None:
@@ -173,25 +186,16 @@ class EconomicMPC:
         assert self._warm is not None
         lay, fine = self.ocp.layout, self.settings.horizon
         n, nu = lay.n, lay.nu
-        first, steps = before[fine], now[fine]
-        step = lay.nz + lay.nw_stage
+        first = before[fine]  # the old first coarse interval's length, in steps of dt
         old = self._warm
         if first == 1:
-            out = {key: _shift(val, step if key != "lam_g" else self.ocp.ng_stage)
-                   for key, val in old.items()}
-            x, xo = out["x"], old["x"]
-            drift = xo[lay.z(n)][:N_X] - xo[lay.z(n - 1)][:N_X]
-            end = lay.z(n).start
-            x[end: end + N_X] += drift
-            points = lay.n_coll // N_X
-            if points:
-                c0 = lay.w(n - 1).start + lay.collocation.start
-                x[c0: c0 + lay.n_coll] += np.tile(drift, points)
+            out = self._shift_plan(None)
+            xo = old["x"]
+            self._move_states(out["x"], xo[lay.z(n)][:N_X] - xo[lay.z(n - 1)][:N_X], n, n - 1)
             return out
-        if steps != first - 1:
+        if now[fine] != first - 1:
             return None
-        out = {key: _shift(val, step if key != "lam_g" else self.ocp.ng_stage, fine)
-               for key, val in old.items()}
+        out = self._shift_plan(fine)
         x, xo = out["x"], old["x"]
         points = lay.n_coll // N_X
         coll = lay.collocation
