@@ -36,7 +36,7 @@ SETTINGS = ["--dt", "120", "--horizon", "30", "-q"]
 #: bound.json's solver figures kept per period.
 SOLVER_KEYS = ("solver_status", "iterations", "solve_wall_s", "solve_cpu_s", "build_s",
                "peak_rss_mb", "rss_before_solve_mb", "guess_planned_net_eur", "guide_wall_s",
-               "variables", "constraints", "derivatives", "plan", "windows")
+               "guide_horizon", "variables", "constraints", "derivatives", "plan", "windows")
 #: The thread counts of the numerical libraries, recorded with each period (the bound's
 #: figures are measured on one core: OMP_NUM_THREADS=1).
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")

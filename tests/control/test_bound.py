@@ -134,7 +134,7 @@ def test_a_solve_cut_short_is_never_below_its_guide():
     s = RunSettings(days=0.05, dt=300.0, offline=True)
     inputs = prepare_scenario(s)
     n = s.n_steps
-    u, states, _ = guide_inputs(inputs.model, s.economics, s.limits, s.dt, inputs.x0,
+    u, states, _, _ = guide_inputs(inputs.model, s.economics, s.limits, s.dt, inputs.x0,
                                 inputs.series, n, 6)
     sol = solve_bound(inputs.model, s.economics, s.limits, s.dt, inputs.x0, inputs.series, n,
                       guess_inputs=u, guess_states=states, window=(4, 2),

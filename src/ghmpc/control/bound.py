@@ -103,6 +103,11 @@ POLISH_IPOPT: dict[str, Any] = {
 PLAN_FEASIBLE_TOL = 1e-4
 #: The planned terms of each interval, in the order of :attr:`BoundSolution.terms` columns.
 TERMS = ("crop", "energy", "emissions", "limit_cost")
+#: How far ahead the economic MPC that guides the bound looks [h]: a day, as the league's
+#: day-ahead NMPC (``nempc-day``). The windows' local optimum lies near their first guess:
+#: guided by the 1-hour NMPC's closed loop, the bound of 15 paper days (1,972.45 EUR) was
+#: below the day-ahead NMPC's 1,974.68 (docs/control.md, "How it is a bound").
+GUIDE_HOURS = 24.0
 
 
 #: How the realised net is a bound, for bound.json and the report.
@@ -181,6 +186,9 @@ class BoundSolution:
     guess_net: float = float("nan")
     #: wall time of the closed loop that made the first guess (0: none) [s]
     guide_s: float = 0.0
+    #: the horizon grid of the economic MPC whose closed loop made the first guess
+    #: (:meth:`MPCSettings.describe_grid`; empty: none)
+    guide: str = ""
     #: which plan is played back: ``solved`` (the whole-period solve's), ``stitched`` (the
     #: windows') or ``guide`` (the first guess's)
     plan: str = "solved"
@@ -204,7 +212,7 @@ class BoundSolution:
                 "solve_cpu_s": self.cpu_s, "build_s": self.build_s,
                 "peak_rss_mb": self.peak_rss_mb, "rss_before_solve_mb": self.rss_before_mb,
                 "guess_planned_net_eur": self.guess_net, "guide_wall_s": self.guide_s,
-                "variables": self.n_variables,
+                "guide_horizon": self.guide, "variables": self.n_variables,
                 "constraints": self.n_constraints, "derivatives": self.derivatives,
                 "primal_infeasibility": self.primal_infeasibility,
                 "plan": self.plan, "windows": self.windows,
@@ -219,7 +227,8 @@ class BoundSolution:
                             self.guess_net, self.guide_s])
         return {"u": self.u, "terms": self.terms, "scalars": scalars,
                 "status": np.array(self.status), "derivatives": np.array(self.derivatives),
-                "plan": np.array(self.plan), "windows": np.array(json.dumps(self.windows))}
+                "plan": np.array(self.plan), "windows": np.array(json.dumps(self.windows)),
+                "guide": np.array(self.guide)}
 
     @classmethod
     def from_arrays(cls, a: dict[str, np.ndarray]) -> BoundSolution:
@@ -232,7 +241,8 @@ class BoundSolution:
                    primal_infeasibility=float(sc[8]), rss_before_mb=float(sc[9]),
                    guess_net=float(sc[10]), guide_s=float(sc[11]),
                    plan=str(a["plan"]) if "plan" in a else "solved",
-                   windows=json.loads(str(a["windows"])) if "windows" in a else {})
+                   windows=json.loads(str(a["windows"])) if "windows" in a else {},
+                   guide=str(a["guide"]) if "guide" in a else "")
 
 
 def bound_record(solved: dict[str, Any], kpis: dict[str, Any], crop_offset_eur: float
@@ -253,7 +263,7 @@ def bound_record(solved: dict[str, Any], kpis: dict[str, Any], crop_offset_eur: 
         "solver": {k: solved[k] for k in (
             "solver_status", "converged", "iterations", "solve_wall_s", "solve_cpu_s",
             "build_s", "peak_rss_mb", "rss_before_solve_mb", "guess_planned_net_eur",
-            "guide_wall_s", "variables", "constraints", "derivatives",
+            "guide_wall_s", "guide_horizon", "variables", "constraints", "derivatives",
             "primal_infeasibility", "plan", "windows") if k in solved},
         "planned_terms_eur": {k: float(solved[f"planned_{k}_eur"]) for k in TERMS},
         "control_grid": {
@@ -269,7 +279,9 @@ def bound_record(solved: dict[str, Any], kpis: dict[str, Any], crop_offset_eur: 
         "knowledge": "the actual weather, prices and carbon intensity of the whole period",
         "initial_guess": "the economic MPC's closed loop on the actual weather (its inputs "
                          "and the plant's states, each interval's collocation points from "
-                         "its state): solver guess_planned_net_eur, guide_wall_s",
+                         "its state; its horizon solver guide_horizon, a day ahead unless "
+                         "the run's own MPC looks further): solver guess_planned_net_eur, "
+                         "guide_wall_s",
         "method": (WINDOWED if solved.get("windows") else
                    "one whole-period IPOPT solve from the initial guess"),
         "played_back": f"the {solved.get('plan', 'solved')} plan ({PLANS})",
@@ -679,24 +691,49 @@ def _status_rank(status: str) -> int:
     return {"Solve_Succeeded": 0, "Solved_To_Acceptable_Level": 1}.get(status, 2)
 
 
+def guide_hours(horizon_hours: float) -> float:
+    """How far ahead the bound's guide looks for a scenario whose MPC looks ``horizon_hours``
+    ahead [h]: :data:`GUIDE_HOURS` or the scenario's, whichever is longer."""
+    return max(float(horizon_hours), GUIDE_HOURS)
+
+
+def guide_grid(dt: float, horizon: int, hours: float = GUIDE_HOURS,
+               jit: bool | None = None) -> MPCSettings:
+    """The horizon of the economic MPC whose closed loop guides the bound: ``horizon``
+    intervals of ``dt``, then hourly to ``hours`` ahead (a day-ahead horizon, docs/control.md);
+    only the ``horizon`` intervals where ``hours`` is 0 or no day-ahead grid fits ``dt``
+    (an hour that is not a whole number of intervals)."""
+    if hours:
+        try:
+            return MPCSettings(horizon=int(horizon), dt=dt, horizon_hours=hours, jit=jit)
+        except ParameterError:
+            pass
+    return MPCSettings(horizon=int(horizon), dt=dt, jit=jit)
+
+
 def guide_inputs(model: GreenhouseModel, economics: Economics, limits: Limits, dt: float,
                  x0: np.ndarray, series: Series, n: int, horizon: int, *,
-                 jit: bool | None = None, u_prev: np.ndarray | None = None
-                 ) -> tuple[np.ndarray, np.ndarray, float]:
+                 jit: bool | None = None, u_prev: np.ndarray | None = None,
+                 hours: float = 0.0) -> tuple[np.ndarray, np.ndarray, float, str]:
     """The inputs [%] and the plant's (n + 1, 11) physical states of the economic MPC's
-    closed loop (``horizon`` intervals, the bound's objective, the actual weather as its
-    forecast) over the ``n`` intervals of ``series`` from ``x0``, and its wall time [s]: the
-    bound's first guess, a plan whose net the bound's local optimum then starts from."""
+    closed loop (``horizon`` intervals, then hourly to ``hours`` ahead: :func:`guide_grid`;
+    the bound's objective, the actual weather as its forecast) over the ``n`` intervals of
+    ``series`` from ``x0``, its wall time [s] and its horizon grid
+    (:meth:`MPCSettings.describe_grid`): the bound's first guess, a plan whose net
+    the bound's local optimum then starts from. A series too short for the day-ahead grid
+    (the weather beyond the period's end) leaves the guide its ``horizon`` intervals."""
     from ghmpc.control.closed_loop import run_closed_loop
     from ghmpc.control.nmpc.controller import EconomicMPC
 
-    h = max(1, min(int(horizon), len(series.times) - n - 1))
+    room = len(series.times) - n - 1
+    st = guide_grid(dt, max(1, min(int(horizon), room)), hours, jit)
+    if st.span_steps > room:
+        st = guide_grid(dt, st.horizon, 0.0, jit)
     t0 = time.perf_counter()
-    mpc = EconomicMPC(model, MPCSettings(horizon=h, dt=dt, jit=jit),
-                      economics=bound_economics(economics), limits=limits)
+    mpc = EconomicMPC(model, st, economics=bound_economics(economics), limits=limits)
     res = run_closed_loop(model, mpc, series, series, n, x0, dt, u0=u_prev)
     u = res.frame[list(model.actuators.input_columns)].to_numpy(float)[:n]
-    return u, frame_states(res.frame), time.perf_counter() - t0
+    return u, frame_states(res.frame), time.perf_counter() - t0, st.describe_grid()
 
 
 @dataclass
@@ -714,6 +751,8 @@ class ClairvoyantBound:
     #: the horizon of the economic MPC whose closed loop is the first guess; 0: no guide,
     #: every actuator off
     guide_horizon: int = 30
+    #: and how far it looks ahead [h] (:func:`guide_grid`; 0: ``guide_horizon`` intervals)
+    guide_hours: float = GUIDE_HOURS
     name: str = "bound"
     #: the closed loop's forecast is not used: the plant's series comes by :meth:`foresee`
     horizon: int = 0
@@ -745,16 +784,17 @@ class ClairvoyantBound:
                                  "(the closed loop's foresee); it has no plan at step "
                                  f"{k}")
             guess = states = None
-            guide_s = 0.0
+            guide_s, grid = 0.0, ""
             if self.guide_horizon:
-                guess, states, guide_s = guide_inputs(
+                guess, states, guide_s, grid = guide_inputs(
                     self.model, self.economics, self.limits, self.dt, x, self._series,
-                    self.n_steps, self.guide_horizon, jit=self.jit, u_prev=self._u_prev)
+                    self.n_steps, self.guide_horizon, jit=self.jit, u_prev=self._u_prev,
+                    hours=self.guide_hours)
             self.solution = solve_bound(self.model, self.economics, self.limits, self.dt, x,
                                         self._series, self.n_steps, jit=self.jit,
                                         u_prev=self._u_prev, guess_inputs=guess,
                                         guess_states=states, window=self.window)
-            self.solution.guide_s = guide_s
+            self.solution.guide_s, self.solution.guide = guide_s, grid
             how = ("windows stitched, one whole-period polish" if self.solution.windows else
                    "one whole-period solve")
             self.derivatives = f"IPOPT (MUMPS), {how}; {self.solution.derivatives}"
@@ -784,6 +824,6 @@ class ClairvoyantBound:
             self.solution = BoundSolution.from_arrays(state)
 
 
-__all__ = ["BoundSolution", "ClairvoyantBound", "HOW_A_BOUND", "MAX_INTERVALS", "SOLVER_ENERGY",
+__all__ = ["BoundSolution", "ClairvoyantBound", "GUIDE_HOURS", "HOW_A_BOUND", "MAX_INTERVALS", "SOLVER_ENERGY",
            "TERMS", "bound_economics", "bound_record", "bound_settings", "check_intervals",
-           "peak_rss_mb", "solve_bound"]
+           "guide_grid", "guide_hours", "guide_inputs", "peak_rss_mb", "solve_bound"]

@@ -186,11 +186,12 @@ def _mpc_compiled(scenario: Any) -> bool:
 
 
 def _clairvoyant(scenario: Any, model: Any) -> Controller:
-    from ghmpc.control.bound import ClairvoyantBound
+    from ghmpc.control.bound import ClairvoyantBound, guide_hours
 
     return ClairvoyantBound(model, economics=scenario.economics, limits=scenario.limits,
                             dt=scenario.dt, n_steps=scenario.n_steps, jit=scenario.control.jit,
-                            guide_horizon=scenario.control.horizon)
+                            guide_horizon=scenario.control.horizon,
+                            guide_hours=guide_hours(scenario.control.horizon_hours))
 
 
 def _bound_compiled(scenario: Any) -> bool:

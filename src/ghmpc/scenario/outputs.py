@@ -176,6 +176,7 @@ def _bound_lines(bound: dict[str, Any] | None) -> list[str]:
     # failure when the stitched plan plays)
     method = (f" Solved by {bound['method']}; played back: {bound['played_back']}."
               if "method" in bound else "")
+    guide = f", horizon {sv['guide_horizon']}," if sv.get("guide_horizon") else ""
     return [
         "## Clairvoyant bound", "",
         f"One optimal control problem over the whole period ({grid['intervals']:,} intervals "
@@ -185,8 +186,8 @@ def _bound_lines(bound: dict[str, Any] | None) -> list[str]:
         f"{sv['solve_wall_s']:,.1f} s "
         f"wall, {sv['solve_cpu_s']:,.1f} s CPU, peak memory {sv['peak_rss_mb']:,.0f} MB; "
         f"{sv['variables']:,} variables, {sv['constraints']:,} constraints; started from "
-        f"the economic MPC's closed loop (planned net {fmt_money(sv['guess_planned_net_eur'])}, "
-        f"{sv['guide_wall_s']:,.1f} s).", "",
+        f"the economic MPC's closed loop{guide} (planned net "
+        f"{fmt_money(sv['guess_planned_net_eur'])}, {sv['guide_wall_s']:,.1f} s).", "",
         f"Planned net {fmt_money(bound['planned_net_eur'])}, realised by the plant "
         f"{fmt_money(bound['net_eur'])} (difference "
         f"{fmt_money(bound['realised_minus_planned_eur'])}: the collocation against CVODES).",

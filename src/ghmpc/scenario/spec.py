@@ -453,9 +453,14 @@ class Scenario:
     def lookahead_steps(self) -> int:
         """Steps of ``dt`` the controller's forecast reaches past now (its rows are one
         more): the MPC's horizon, or a day-ahead horizon's span
-        (:attr:`~ghmpc.control.nmpc.settings.MPCSettings.span_steps`)."""
-        return int(self.control.horizon) if not self.control.horizon_hours else \
-            self.mpc_grid().span_steps
+        (:attr:`~ghmpc.control.nmpc.settings.MPCSettings.span_steps`); for the clairvoyant
+        bound, the span of its guide's (:func:`ghmpc.control.bound.guide_grid`)."""
+        c = self.control
+        if c.controller == registry.BOUND:
+            from ghmpc.control.bound import guide_grid, guide_hours
+
+            return guide_grid(self.dt, c.horizon, guide_hours(c.horizon_hours)).span_steps
+        return int(c.horizon) if not c.horizon_hours else self.mpc_grid().span_steps
 
     def mpc_grid(self) -> Any:
         """The MPC's horizon grid as :class:`~ghmpc.control.nmpc.settings.MPCSettings` (its
