@@ -59,9 +59,26 @@ def test_no_controller_earns_more_than_the_bound(league):
     assert "(up to 24.0 h," in league["nempc-day"].kpis["meta"]["mpc_horizon"]
     for c in CONTROLLERS:
         assert nets["bound"] >= nets[c], nets
-    # the solve improved on its first guess, the economic MPC's closed loop
+    # the solve improved on its first guess, the economic MPC's closed loop a day ahead (the
+    # bound's series reaches past the period as far as its guide looks)
     solved = league["bound"].result.stats["bound"]
+    assert solved["guide_horizon"] == "12 x 300 s + 23 x 3600 s (up to 24.0 h, the coarse " \
+        "intervals fixed in time)", solved["guide_horizon"]
     assert solved["planned_net_eur"] >= solved["guess_planned_net_eur"], solved
+
+
+def test_the_guide_looks_a_day_ahead_where_the_grid_allows():
+    """The bound's guide looks a day ahead (or as far as the run's MPC, if further), hourly
+    after the fine intervals; with a dt that an hour is no whole number of, only the fine
+    intervals."""
+    from ghmpc.control.bound import GUIDE_HOURS, guide_grid, guide_hours
+
+    assert guide_hours(0.0) == GUIDE_HOURS == 24.0 and guide_hours(48.0) == 48.0
+    day = guide_grid(120.0, 30)
+    assert day.grid_at(0) == (1,) * 30 + (30,) * 23 and day.span_steps == 720
+    assert guide_grid(120.0, 30, 48.0).span_steps == 1440
+    assert guide_grid(420.0, 12).grid_at(0) == (1,) * 12  # 3600 s is not a whole multiple
+    assert guide_grid(120.0, 30, 0.0).grid_at(0) == (1,) * 30
 
 
 def test_the_plant_realises_the_plan(league):

@@ -209,9 +209,10 @@ def test_settings_are_validated():
 def test_the_backends_options_come_from_the_settings():
     """Every option of the structured SQP is reachable through ``MPCSettings.sqp``; without
     it, the settings' tolerance and the SQP's own iteration cap apply. IPOPT's options are the
-    settings' (``solver_options`` on top), and the warm hand-over's add its warm start and
-    ``handover_max_iter``."""
-    from ghmpc.control.nmpc.solvers import ipopt_handover_options, ipopt_options, sqp_options
+    settings' (``solver_options`` on top), the warm hand-over's add its warm start and
+    ``handover_max_iter``, and the fast path's fallback waits longer at the acceptable level."""
+    from ghmpc.control.nmpc.solvers import (FALLBACK_ACCEPTABLE_ITER, ipopt_fallback_options,
+                                            ipopt_handover_options, ipopt_options, sqp_options)
     from ghmpc.ocp.solvers import SQPOptions
 
     mine = SQPOptions(row_penalty=3.0, hpipm_mode="robust")
@@ -226,6 +227,12 @@ def test_the_backends_options_come_from_the_settings():
     warm = ipopt_handover_options(st).plugin_options()
     assert warm["max_iter"] == 7 and warm["warm_start_init_point"] == "yes"
     assert warm["mu_oracle"] == "probing" and warm["tol"] == 1e-5
+    # the fast path's fallback from the shifted guess: the reference's options, but it does
+    # not stop at the acceptable level as soon
+    fallback = ipopt_fallback_options(st).plugin_options()
+    assert fallback["acceptable_iter"] == FALLBACK_ACCEPTABLE_ITER > plain["acceptable_iter"]
+    assert {k: v for k, v in fallback.items() if k != "acceptable_iter"} == \
+        {k: v for k, v in plain.items() if k != "acceptable_iter"}
 
 
 def test_shooting_and_collocation_agree(model, weather, x0):

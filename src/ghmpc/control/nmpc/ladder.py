@@ -26,7 +26,7 @@ import numpy as np
 
 from ghmpc.control.nmpc.problem import EconomicOCP
 from ghmpc.control.nmpc.settings import SUCCESS, MPCSettings
-from ghmpc.control.nmpc.solvers import ipopt_handover_options, make_solver
+from ghmpc.control.nmpc.solvers import ipopt_fallback_options, ipopt_handover_options, make_solver
 from ghmpc.ocp.feasibility import FEASIBLE_TOL, max_violation
 from ghmpc.ocp.solvers import BackendOptions
 from ghmpc.ocp.watch import IterateWatch
@@ -211,9 +211,12 @@ class SolveLadder:
         if kind != "fallback":
             raise ValueError(f"unknown IPOPT instance {kind!r}")
         if self._ipopt is None:
-            # on the fast path its nearly feasible iterates may be repaired (_salvage)
+            # on the fast path its nearly feasible iterates may be repaired (_salvage), and it
+            # does not stop at the acceptable level as soon as the reference
+            fast = self.settings.solver == "hpipm"
             self._ipopt, _ = self._make_nlpsol(
-                ipopt, near_tol=ipopt.handover_near if self.settings.solver == "hpipm" else None)
+                ipopt, near_tol=ipopt.handover_near if fast else None,
+                backend=ipopt_fallback_options(ipopt) if fast else None)
         return self._ipopt
 
     # ------------------------------------------------------------------ the ladder

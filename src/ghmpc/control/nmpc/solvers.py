@@ -34,6 +34,22 @@ def ipopt_options(st: MPCSettings) -> IpoptOptions:
                         extra=dict(st.solver_options))
 
 
+#: Consecutive iterates at IPOPT's acceptable level (1e-4) after which the fast path's
+#: fallback (IPOPT from the shifted guess) stops: IPOPT's own default. With the reference's 5
+#: (:func:`ipopt_options`), 11 of the 2,160 steps of 3 corrected days ended there, one to a
+#: few iterations short of the tolerance (their residuals about 1e-6); with 15, 1 did
+#: (docs/control.md, "The fast path").
+FALLBACK_ACCEPTABLE_ITER = 15
+
+
+def ipopt_fallback_options(st: MPCSettings) -> IpoptOptions:
+    """IPOPT solving a step for the fast path from the shifted guess (the SQP's iterate far
+    from feasible, or its warm hand-over failed): the reference's options
+    (:func:`ipopt_options`), but :data:`FALLBACK_ACCEPTABLE_ITER` acceptable iterates before
+    it stops short of the tolerance."""
+    return replace(ipopt_options(st), acceptable_iter=FALLBACK_ACCEPTABLE_ITER)
+
+
 def ipopt_handover_options(st: MPCSettings) -> IpoptOptions:
     """IPOPT taking over a step the structured SQP did not converge, from the SQP's nearly
     feasible iterate and its multipliers: a small barrier parameter and bound pushes, so that
@@ -83,5 +99,6 @@ def make_solver(st: MPCSettings, ocp: EconomicOCP, opts: dict[str, Any],
     return nlpsol("nempc", ocp.nlp, opts, backend or backend_options(st, ocp.equality)), None
 
 
-__all__ = ["backend_options", "ipopt_handover_options", "ipopt_options", "make_solver",
+__all__ = ["FALLBACK_ACCEPTABLE_ITER", "backend_options", "ipopt_fallback_options",
+           "ipopt_handover_options", "ipopt_options", "make_solver",
            "sqp_options"]
