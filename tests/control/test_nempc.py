@@ -211,8 +211,13 @@ def test_the_backends_options_come_from_the_settings():
     it, the settings' tolerance and the SQP's own iteration cap apply. IPOPT's options are the
     settings' (``solver_options`` on top), the warm hand-over's add its warm start and
     ``handover_max_iter``, and the fast path's fallback waits longer at the acceptable level."""
-    from ghmpc.control.nmpc.solvers import (FALLBACK_ACCEPTABLE_ITER, ipopt_fallback_options,
-                                            ipopt_handover_options, ipopt_options, sqp_options)
+    from ghmpc.control.nmpc.solvers import (
+        FALLBACK_ACCEPTABLE_ITER,
+        ipopt_fallback_options,
+        ipopt_handover_options,
+        ipopt_options,
+        sqp_options,
+    )
     from ghmpc.ocp.solvers import SQPOptions
 
     mine = SQPOptions(row_penalty=3.0, hpipm_mode="robust")

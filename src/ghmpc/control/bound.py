@@ -105,8 +105,9 @@ PLAN_FEASIBLE_TOL = 1e-4
 TERMS = ("crop", "energy", "emissions", "limit_cost")
 #: How far ahead the economic MPC that guides the bound looks [h]: a day, as the league's
 #: day-ahead NMPC (``nempc-day``). The windows' local optimum lies near their first guess:
-#: guided by the 1-hour NMPC's closed loop, the bound of 15 paper days (1,972.45 EUR) was
-#: below the day-ahead NMPC's 1,974.68 (docs/control.md, "How it is a bound").
+#: guided by the 1-hour NMPC's closed loop, the bound of 15 paper days is 1,972.45 EUR,
+#: below the day-ahead NMPC's 1,974.68, and 1,979.82 guided by the day-ahead NMPC
+#: (docs/control.md, "The clairvoyant bound").
 GUIDE_HOURS = 24.0
 
 

@@ -221,12 +221,13 @@ register(ControllerInfo("nempc", "economic MPC", _economic_mpc, MPCSettings, has
                         variants={"money": {"co2_cost": False},
                                   "day": {"horizon_hours": DAY_AHEAD_HOURS}}))
 # the clairvoyant bound: one whole-period solve (beyond 2 days, windows) with the plant's own
-# series (docs/control.md); its "step" is its guide's closed loop and that solve over the
-# steps: 0.04 s a step for 1 day, 0.07-0.11 s for 3 days and 0.20-0.24 s for 15 days of the
-# market preset (benchmarks/results/bound.json, the guide's wall time on a quiet and a shared
-# host and the solve's CPU): about the longest period's, so no wait is promised short
+# series (docs/control.md); its "step" is its guide's closed loop (the day-ahead NMPC) and
+# that solve over the steps: 0.10-0.15 s a step for 1 and 3 days of either preset and 15
+# paper days, 0.39 s for 15 market days (benchmarks/results/bound.json, the guide's wall
+# time and the solve's CPU on a shared host): about the longest period's, so no wait is
+# promised short
 register(ControllerInfo(BOUND, "clairvoyant bound (whole period, perfect knowledge)",
-                        _clairvoyant, prior_step_s=0.2,
+                        _clairvoyant, prior_step_s=0.4,
                         compiled=_bound_compiled))
 
 __all__ = ["BOUND", "DEFAULT_CONTROLLER", "NO_CONTROL", "ControllerInfo", "Factory", "controllers", "get", "has_solver",
