@@ -212,6 +212,7 @@ def test_the_backends_options_come_from_the_settings():
     settings' (``solver_options`` on top), the warm hand-over's add its warm start and
     ``handover_max_iter``, and the fast path's fallback waits longer at the acceptable level."""
     from ghmpc.control.nmpc.solvers import (
+        DAY_AHEAD_FALLBACK_MAX_ITER,
         FALLBACK_ACCEPTABLE_ITER,
         ipopt_fallback_options,
         ipopt_handover_options,
@@ -238,6 +239,10 @@ def test_the_backends_options_come_from_the_settings():
     assert fallback["acceptable_iter"] == FALLBACK_ACCEPTABLE_ITER > plain["acceptable_iter"]
     assert {k: v for k, v in fallback.items() if k != "acceptable_iter"} == \
         {k: v for k, v in plain.items() if k != "acceptable_iter"}
+    # and on a day-ahead grid it may take more iterations than a solve of the N intervals
+    day = MPCSettings(max_iter=40, horizon_hours=24.0)
+    assert ipopt_fallback_options(day).max_iter == DAY_AHEAD_FALLBACK_MAX_ITER > 40
+    assert ipopt_options(day).max_iter == 40
 
 
 def test_shooting_and_collocation_agree(model, weather, x0):

@@ -40,14 +40,22 @@ def ipopt_options(st: MPCSettings) -> IpoptOptions:
 #: few iterations short of the tolerance (their residuals about 1e-6); with 15, 1 did
 #: (docs/control.md, "The fast path").
 FALLBACK_ACCEPTABLE_ITER = 15
+#: Iterations of the fast path's fallback on a day-ahead grid, at least: IPOPT from the
+#: shifted guess needs more of them there than on N intervals of dt (the steps of 15 paper
+#: days that ran through the whole ladder to the cap of 80 converged in 97-98 iterations,
+#: replayed), so with the cap a step failed after 185 iterations of three solves where one
+#: solve of about 100 would have converged (docs/control.md, "A day-ahead horizon").
+DAY_AHEAD_FALLBACK_MAX_ITER = 200
 
 
 def ipopt_fallback_options(st: MPCSettings) -> IpoptOptions:
     """IPOPT solving a step for the fast path from the shifted guess (the SQP's iterate far
-    from feasible, or its warm hand-over failed): the reference's options
+    from feasible, or its warm hand-over failed) and its cold retry: the reference's options
     (:func:`ipopt_options`), but :data:`FALLBACK_ACCEPTABLE_ITER` acceptable iterates before
-    it stops short of the tolerance."""
-    return replace(ipopt_options(st), acceptable_iter=FALLBACK_ACCEPTABLE_ITER)
+    it stops short of the tolerance and, on a day-ahead grid, at least
+    :data:`DAY_AHEAD_FALLBACK_MAX_ITER` iterations."""
+    cap = max(st.max_iter, DAY_AHEAD_FALLBACK_MAX_ITER) if st.multirate else st.max_iter
+    return replace(ipopt_options(st), acceptable_iter=FALLBACK_ACCEPTABLE_ITER, max_iter=cap)
 
 
 def ipopt_handover_options(st: MPCSettings) -> IpoptOptions:
@@ -99,6 +107,6 @@ def make_solver(st: MPCSettings, ocp: EconomicOCP, opts: dict[str, Any],
     return nlpsol("nempc", ocp.nlp, opts, backend or backend_options(st, ocp.equality)), None
 
 
-__all__ = ["FALLBACK_ACCEPTABLE_ITER", "backend_options", "ipopt_fallback_options",
+__all__ = ["DAY_AHEAD_FALLBACK_MAX_ITER", "FALLBACK_ACCEPTABLE_ITER", "backend_options", "ipopt_fallback_options",
            "ipopt_handover_options", "ipopt_options", "make_solver",
            "sqp_options"]
