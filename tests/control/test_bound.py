@@ -152,7 +152,7 @@ def test_a_solve_cut_short_is_never_below_its_guide():
     inputs = prepare_scenario(s)
     n = s.n_steps
     u, states, _, _ = guide_inputs(inputs.model, s.economics, s.limits, s.dt, inputs.x0,
-                                inputs.series, n, 6)
+                                   inputs.series, n, 6)
     sol = solve_bound(inputs.model, s.economics, s.limits, s.dt, inputs.x0, inputs.series, n,
                       guess_inputs=u, guess_states=states, window=(4, 2),
                       ipopt={"max_iter": 1})

@@ -59,6 +59,7 @@ from ghmpc.control.base import Decision, Economics, Forecast, Limits
 from ghmpc.control.closed_loop import Series
 from ghmpc.control.nmpc.problem import EconomicOCP, economic_ocp
 from ghmpc.control.nmpc.settings import MPCSettings
+from ghmpc.control.registry import DAY_AHEAD_HOURS
 from ghmpc.control.scaling import SCALING
 from ghmpc.errors import GhmpcError, ParameterError
 from ghmpc.model.model import GreenhouseModel
@@ -103,12 +104,12 @@ POLISH_IPOPT: dict[str, Any] = {
 PLAN_FEASIBLE_TOL = 1e-4
 #: The planned terms of each interval, in the order of :attr:`BoundSolution.terms` columns.
 TERMS = ("crop", "energy", "emissions", "limit_cost")
-#: How far ahead the economic MPC that guides the bound looks [h]: a day, as the league's
-#: day-ahead NMPC (``nempc-day``). The windows' local optimum lies near their first guess:
-#: guided by the 1-hour NMPC's closed loop, the bound of 15 paper days is 1,972.45 EUR,
-#: below the day-ahead NMPC's 1,974.68, and 1,979.82 guided by the day-ahead NMPC
-#: (docs/control.md, "The clairvoyant bound").
-GUIDE_HOURS = 24.0
+#: How far ahead the economic MPC that guides the bound looks [h]: the league's day-ahead
+#: NMPC's (``nempc-day``). The windows' local optimum lies near their first guess: guided by
+#: the 1-hour NMPC's closed loop, the bound of 15 paper days is 1,972.45 EUR, below the
+#: day-ahead NMPC's 1,974.68, and 1,979.82 guided by the day-ahead NMPC (docs/control.md,
+#: "The clairvoyant bound").
+GUIDE_HOURS = DAY_AHEAD_HOURS
 
 
 #: How the realised net is a bound, for bound.json and the report.
@@ -715,7 +716,7 @@ def guide_grid(dt: float, horizon: int, hours: float = GUIDE_HOURS,
 def guide_inputs(model: GreenhouseModel, economics: Economics, limits: Limits, dt: float,
                  x0: np.ndarray, series: Series, n: int, horizon: int, *,
                  jit: bool | None = None, u_prev: np.ndarray | None = None,
-                 hours: float = 0.0) -> tuple[np.ndarray, np.ndarray, float, str]:
+                 hours: float = GUIDE_HOURS) -> tuple[np.ndarray, np.ndarray, float, str]:
     """The inputs [%] and the plant's (n + 1, 11) physical states of the economic MPC's
     closed loop (``horizon`` intervals, then hourly to ``hours`` ahead: :func:`guide_grid`;
     the bound's objective, the actual weather as its forecast) over the ``n`` intervals of
@@ -825,6 +826,7 @@ class ClairvoyantBound:
             self.solution = BoundSolution.from_arrays(state)
 
 
-__all__ = ["BoundSolution", "ClairvoyantBound", "GUIDE_HOURS", "HOW_A_BOUND", "MAX_INTERVALS", "SOLVER_ENERGY",
-           "TERMS", "bound_economics", "bound_record", "bound_settings", "check_intervals",
-           "guide_grid", "guide_hours", "guide_inputs", "peak_rss_mb", "solve_bound"]
+__all__ = ["BoundSolution", "ClairvoyantBound", "GUIDE_HOURS", "HOW_A_BOUND", "MAX_INTERVALS",
+           "SOLVER_ENERGY", "TERMS", "bound_economics", "bound_record", "bound_settings",
+           "check_intervals", "guide_grid", "guide_hours", "guide_inputs", "peak_rss_mb",
+           "solve_bound"]

@@ -107,6 +107,6 @@ def make_solver(st: MPCSettings, ocp: EconomicOCP, opts: dict[str, Any],
     return nlpsol("nempc", ocp.nlp, opts, backend or backend_options(st, ocp.equality)), None
 
 
-__all__ = ["DAY_AHEAD_FALLBACK_MAX_ITER", "FALLBACK_ACCEPTABLE_ITER", "backend_options", "ipopt_fallback_options",
-           "ipopt_handover_options", "ipopt_options", "make_solver",
+__all__ = ["DAY_AHEAD_FALLBACK_MAX_ITER", "FALLBACK_ACCEPTABLE_ITER", "backend_options",
+           "ipopt_fallback_options", "ipopt_handover_options", "ipopt_options", "make_solver",
            "sqp_options"]
