@@ -58,8 +58,7 @@ from ghmpc import interrupt
 from ghmpc.control.base import Decision, Economics, Forecast, Limits
 from ghmpc.control.closed_loop import Series
 from ghmpc.control.nmpc.problem import EconomicOCP, economic_ocp
-from ghmpc.control.nmpc.settings import MPCSettings
-from ghmpc.control.registry import DAY_AHEAD_HOURS
+from ghmpc.control.nmpc.settings import DAY_AHEAD_HOURS, MPCSettings
 from ghmpc.control.scaling import SCALING
 from ghmpc.errors import GhmpcError, ParameterError
 from ghmpc.model.model import GreenhouseModel

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from ghmpc.control.base import Controller
-from ghmpc.control.nmpc.settings import MPCSettings
+from ghmpc.control.nmpc.settings import DAY_AHEAD_HOURS, MPCSettings
 from ghmpc.control.rule import RuleSettings
 from ghmpc.errors import ParameterError
 from ghmpc.setting import build_settings
@@ -208,8 +208,6 @@ NO_CONTROL = "none"
 #: league column runs once, on the actual weather, and scales every column's gain.
 BOUND = "bound"
 
-#: The horizon of the ``nempc-day`` league column (docs/control.md, "A day-ahead horizon"). [h]
-DAY_AHEAD_HOURS = 24.0
 
 # prior step times measured on 2 cores (docs/app.md, docs/deploy.md)
 register(ControllerInfo(NO_CONTROL, "everything off", _no_control, prior_step_s=0.002))

@@ -42,6 +42,10 @@ def jit_from_env() -> bool | None:
     return None
 
 
+#: The day-ahead horizon of the ``nempc-day`` league column and of the clairvoyant bound's
+#: guide (docs/control.md, "A day-ahead horizon"). [h]
+DAY_AHEAD_HOURS = 24.0
+
 @dataclass(frozen=True)
 class MPCSettings:
     """Settings of the economic MPC.
@@ -277,5 +281,5 @@ class MPCSettings:
         return 0.0 if self.multirate else 0.5 * self.horizon * self.dt
 
 
-__all__ = ["JIT_OFF", "JIT_ON", "MPCSettings", "SLACK_UNIT", "SUCCESS", "SolverName",
+__all__ = ["DAY_AHEAD_HOURS", "JIT_OFF", "JIT_ON", "MPCSettings", "SLACK_UNIT", "SUCCESS", "SolverName",
            "Transcription", "jit_from_env"]
