@@ -208,7 +208,8 @@ def test_settings_are_validated():
 
 def test_the_backends_options_come_from_the_settings():
     """Every option of the structured SQP is reachable through ``MPCSettings.sqp``; without
-    it, the settings' tolerance and the SQP's own iteration cap apply. IPOPT's options are the
+    it, the settings' tolerance and the SQP's own iteration cap apply, and HPIPM's first
+    barrier parameter scales with the grid's longest interval. IPOPT's options are the
     settings' (``solver_options`` on top), the warm hand-over's add its warm start and
     ``handover_max_iter``, and the fast path's fallback waits longer at the acceptable level."""
     from ghmpc.control.nmpc.solvers import (
@@ -226,6 +227,10 @@ def test_the_backends_options_come_from_the_settings():
     default = sqp_options(MPCSettings(tol=1e-7, max_iter=80, sqp_max_iter=4))
     assert (default.tol_pr, default.tol_du, default.max_iter) == (1e-7, 1e-7, 4)
     assert sqp_options(MPCSettings(max_iter=3)).max_iter == 3
+    # HPIPM's first barrier parameter grows with the longest interval (hourly at 120 s: 30x)
+    assert default.hpipm_mu0 == SQPOptions().hpipm_mu0
+    day = sqp_options(MPCSettings(dt=120.0, horizon=30, horizon_hours=24.0))
+    assert day.hpipm_mu0 == 30 * SQPOptions().hpipm_mu0
     st = MPCSettings(tol=1e-5, max_iter=40, handover_max_iter=7,
                      solver_options={"mu_oracle": "probing"})
     plain = ipopt_options(st).plugin_options()
