@@ -243,7 +243,9 @@ def shift_curvature(Hr: np.ndarray, Ht: np.ndarray, gr: np.ndarray, AB: np.ndarr
 def multiplier_estimate(J: np.ndarray, grad: np.ndarray, kappa_end: np.ndarray,
                         lam_g: np.ndarray, lam_x: np.ndarray, y_idx: np.ndarray,
                         w: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, nz: int, ns: int,
-                        n_eq: int, at_bound: float) -> tuple[np.ndarray, np.ndarray]:
+                        n_eq: int, at_bound: float, core_r: np.ndarray, core_c: np.ndarray,
+                        unit_r: np.ndarray, unit_c: np.ndarray,
+                        ) -> tuple[np.ndarray, np.ndarray]:
     """First-order multipliers at the current point, by one backward sweep over the stages.
 
     Keeps the inequality rows' multipliers and the states' bound multipliers; sets each stage's
@@ -254,31 +256,56 @@ def multiplier_estimate(J: np.ndarray, grad: np.ndarray, kappa_end: np.ndarray,
     bound that the sign allows (0 elsewhere). After a QP on a modified Hessian the QP's own
     multipliers can be far off while the step is good (at N = 60 the stationarity
     residual rose 30-fold while the constraint violation fell to 1e-7); these are the
-    multipliers that point fits best. ``lam_g`` is (n, ng), ``lam_x`` the NLP's.
+    multipliers that point fits best. ``lam_g`` is (n, ng), ``lam_x`` the NLP's. ``E_r^T``
+    is solved in the blocks of :func:`condense` (one square solve of the core rows, a division
+    per unit row), and the small products are loops: this runs on every SQP iteration after
+    the first, and the full solve and the transposed copies took most of its time.
     """
-    n = J.shape[0]
+    n, ng, ny = J.shape[0], J.shape[1], J.shape[2]
+    nr = ny - ns
+    nc = core_r.size
     L = lam_g.copy()
     lx = lam_x.copy()
     kappa = kappa_end.copy()
     nq = ns - nz
+    force = np.empty(nr)
+    A = np.empty((nc, nc))
+    f = np.empty(nc)
     for k in range(n - 1, -1, -1):
         Jk = J[k]
-        force = grad[k, ns:] + np.ascontiguousarray(Jk[n_eq:, ns:].T) @ np.ascontiguousarray(L[k, n_eq:])
+        for c in range(nr):
+            acc = grad[k, ns + c]
+            for i in range(n_eq, ng):
+                acc += Jk[i, ns + c] * L[k, i]
+            force[c] = acc
         for i in range(nz):
-            force[force.size - nz + i] += kappa[i]
-        Er_T = np.ascontiguousarray(Jk[:n_eq, ns:].T)
-        L[k, :n_eq] = -np.linalg.solve(Er_T, force)
-        Jz = np.ascontiguousarray(Jk[:, :nz].T)
-        kappa = grad[k, :nz] + Jz @ L[k]
-        for i in range(nz):
-            kappa[i] += lx[y_idx[k, i]]
-        gq = grad[k, nz:ns] + np.ascontiguousarray(Jk[:, nz:ns].T) @ L[k]
+            force[nr - nz + i] += kappa[i]
+        # E_r^T mu = -force: the unit rows' single entries lie in columns no other row has
+        for a in range(unit_r.size):
+            L[k, unit_r[a]] = -force[unit_c[a]] / Jk[unit_r[a], ns + unit_c[a]]
+        if nc:
+            for a in range(nc):
+                f[a] = -force[core_c[a]]
+                for b in range(nc):
+                    A[a, b] = Jk[core_r[b], ns + core_c[a]]
+            mu = np.linalg.solve(A, f)
+            for b in range(nc):
+                L[k, core_r[b]] = mu[b]
+        kappa = np.empty(nz)
+        for j in range(nz):
+            acc = grad[k, j] + lx[y_idx[k, j]]
+            for i in range(ng):
+                acc += Jk[i, j] * L[k, i]
+            kappa[j] = acc
         for j in range(nq):
+            gq = grad[k, nz + j]
+            for i in range(ng):
+                gq += Jk[i, nz + j] * L[k, i]
             v = y_idx[k, nz + j]
-            if w[v] - lbx[v] <= at_bound and gq[j] > 0.0:
-                lx[v] = -gq[j]
-            elif ubx[v] - w[v] <= at_bound and gq[j] < 0.0:
-                lx[v] = -gq[j]
+            if w[v] - lbx[v] <= at_bound and gq > 0.0:
+                lx[v] = -gq
+            elif ubx[v] - w[v] <= at_bound and gq < 0.0:
+                lx[v] = -gq
             else:
                 lx[v] = 0.0
     return L, lx
@@ -301,7 +328,8 @@ def warm() -> None:
     # one stage: z (1), q (1), r = (z_next) (1); one equality row
     multiplier_estimate(np.array([[[1.0, 1.0, 1.0]]]), np.ones((1, 3)), np.ones(1),
                         np.ones((1, 1)), np.zeros(3), np.array([[0, 1, 2]], np.int64),
-                        np.zeros(3), -np.ones(3), np.ones(3), 1, 2, 1, 1e-6)
+                        np.zeros(3), -np.ones(3), np.ones(3), 1, 2, 1, 1e-6,
+                        np.zeros(1, np.int64), np.zeros(1, np.int64), none, none)
 
 
 __all__ = ["condense", "eliminated_multipliers", "feasibility_sweep", "multiplier_estimate",
