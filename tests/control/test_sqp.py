@@ -573,7 +573,9 @@ def test_a_nan_in_a_jacobian_stops_the_sqp_as_an_invalid_number(setting):
     def poisoned(w, p):
         ev = real(w, p)
         calls.append(1)
-        if len(calls) == 2:  # the first iteration's multipliers are estimated from it
+        # the first is the point after the first step (the start's came with its Hessian),
+        # whose multipliers are estimated from it
+        if len(calls) == 1:
             ev["jac"] = ev["jac"].copy()
             ev["jac"][0, 0, 0] = np.nan
         return ev

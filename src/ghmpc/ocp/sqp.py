@@ -125,9 +125,12 @@ class StructuredSQP:
         grad = ca.densify(ca.gradient(cost, y))
         hess = ca.densify(ca.hessian(cost + ca.dot(lam, g), y)[0])
         # two functions: the residual check needs no Hessian, and a converged warm start
-        # stops there
+        # stops there; the Hessian's evaluates the rows and gradients with it, which the
+        # first iteration, whose point always needs its Hessian unless the warm start is
+        # already converged, takes from one call (0.52 ms where the two took 0.72 at N = 30,
+        # measured; a later iteration's Hessian costs 0.1 ms more than alone)
         funcs = [ca.Function("ghmpc_sqp_stage", [y, d, sig], [g, jac, cost, grad]),
-                 ca.Function("ghmpc_sqp_hess", [y, d, sig, lam], [hess])]
+                 ca.Function("ghmpc_sqp_hess", [y, d, sig, lam], [g, jac, cost, grad, hess])]
         if terminal is not None:
             zt, dt_ = ca.SX.sym("zt", nz), ca.SX.sym("dt", n_d)
             t = terminal(zt, dt_)
@@ -222,16 +225,24 @@ class StructuredSQP:
     def _evaluate(self, w: np.ndarray, p: np.ndarray) -> dict[str, Any]:
         return self._timed("evaluate", self._evaluate_now, w, p)
 
-    def _evaluate_now(self, w: np.ndarray, p: np.ndarray) -> dict[str, Any]:
+    def _evaluate_now(self, w: np.ndarray, p: np.ndarray,
+                      lam_g: np.ndarray | None = None) -> dict[str, Any]:
+        """The stage functions at ``w``; with ``lam_g``, the Lagrangian's Hessian too
+        (``"hess"``, from the same call)."""
         n, ny, ng = self.n, self.ny, self.ng
         Y = w[self._y_idx].T  # (ny, n)
         _, D, S, _ = self.params.unpack(p)
-        g, jac, cost, grad = self._stage_map(Y, D[:, :n], S)
+        if lam_g is None:
+            g, jac, cost, grad = self._stage_map(Y, D[:, :n], S)
+        else:
+            g, jac, cost, grad, H = self._hess_map(Y, D[:, :n], S, lam_g.reshape(n, ng).T)
         out: dict[str, Any] = {
             "g": g,  # (ng, n) column-major: stage-wise, the NLP's row order
             "jac": jac.reshape(n, ny, ng).transpose(0, 2, 1),  # (n, ng, ny)
             "cost": cost, "grad": grad.reshape(n, ny),  # (n, ny)
             "Y": Y, "D": D, "S": S}
+        if lam_g is not None:
+            out["hess"] = H.reshape(n, ny, ny)
         if self._terminal is not None:
             t, tg, th = self._terminal(w[self.n * self._blk:], D[:, n])
             out.update(t=float(t[0]), tgrad=tg, thess=th.reshape(self.nz, self.nz))
@@ -244,7 +255,7 @@ class StructuredSQP:
     def _hessian_now(self, ev: dict[str, Any], lam_g: np.ndarray) -> np.ndarray:
         n, ny = self.n, self.ny
         L = lam_g.reshape(n, self.ng).T
-        H = self._hess_map(ev["Y"], ev["D"][:, :n], ev["S"], L)[0]
+        H = self._hess_map(ev["Y"], ev["D"][:, :n], ev["S"], L)[4]
         return H.reshape(n, ny, ny)  # each block symmetric: the order does not matter
 
     def _objective(self, ev: dict[str, Any]) -> float:
@@ -327,7 +338,10 @@ class StructuredSQP:
         pr = du = pr_start = du_start = np.inf
         for it in range(opt.max_iter + 1):
             te = time.perf_counter()
-            ev = self._evaluate(w, p)
+            if it == 0 and opt.max_iter > 0:  # with its Hessian (see __init__)
+                ev = self._timed("hessian", self._evaluate_now, w, p, lam_g)
+            else:
+                ev = self._evaluate(w, p)
             t_eval += time.perf_counter() - te
             # every evaluated output, derivatives included: a NaN in a Jacobian alone would
             # reach the multiplier estimate's factorisation, which refuses it
@@ -387,7 +401,8 @@ class StructuredSQP:
                 status = "Stalled"
                 break
             te = time.perf_counter()
-            ev["hess"] = self._hessian(ev, lam_g)
+            if "hess" not in ev:  # the first iterate's came with its evaluation
+                ev["hess"] = self._hessian(ev, lam_g)
             t_eval += time.perf_counter() - te
             if not np.all(np.isfinite(ev["hess"])):
                 status = "Invalid_Number_Detected"
