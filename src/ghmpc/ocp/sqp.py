@@ -294,7 +294,7 @@ class StructuredSQP:
             return lam_g, lam_x, du, False
         lg_e, lx_e = self._timed("residuals", self._multiplier_estimate, ev, lam_g, lam_x, w,
                                  lbx, ubx)
-        _, du_e = self._residuals(w, ev, lg_e, lx_e, lbx, ubx, lbg, ubg)
+        du_e = self._timed("residuals", self._stationarity, ev, lg_e, lx_e, lbx, ubx)
         if du_e < du:
             return lg_e, lx_e, du_e, True
         return lam_g, lam_x, du, False
@@ -312,11 +312,16 @@ class StructuredSQP:
                  float(np.max(np.maximum(g - ubg, 0.0), initial=0.0)),
                  float(np.max(np.maximum(lbx - w, 0.0), initial=0.0)),
                  float(np.max(np.maximum(w - ubx, 0.0), initial=0.0)))
+        return pr, self._stationarity(ev, lam_g, lam_x, lbx, ubx)
+
+    def _stationarity(self, ev: dict[str, Any], lam_g: np.ndarray, lam_x: np.ndarray,
+                      lbx: np.ndarray, ubx: np.ndarray) -> float:
+        """The stationarity residual of the Lagrangian at the evaluated point."""
         L = lam_g.reshape(self.n, self.ng)
         per_stage = ev["grad"] + _vec_mat(L, ev["jac"])
         stat = self._scatter(per_stage, ev.get("tgrad")) + lam_x
         stat[lbx == ubx] = 0.0  # the initial state is a parameter
-        return pr, float(np.max(np.abs(stat), initial=0.0))
+        return float(np.max(np.abs(stat), initial=0.0))
 
     # ------------------------------------------------------------------ solve
     def __call__(self, *, x0: Any, p: Any, lbx: Any, ubx: Any, lbg: Any, ubg: Any,
