@@ -39,7 +39,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_open_loop.py
-	$(PY) benchmarks/bench_mpc.py
+	$(PY) benchmarks/bench_mpc.py --repeat 3
 	$(PY) benchmarks/bench_env.py
 	$(PY) benchmarks/bench_runs.py
 	$(PY) benchmarks/bench_startup.py

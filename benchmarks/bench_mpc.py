@@ -10,10 +10,16 @@ the same run with their ratio to the IPOPT reference (``ref30``: IPOPT, collocat
 default settings) to benchmarks/results/mpc.json.
 
 ``fast30_generic`` and ``fast60_generic`` are the fast path on casadi's own BLASFEO instead of
-the AVX2 build (``GHMPC_BLASFEO=generic``, in a child process): the A/B of docs/control.md,
-"BLASFEO".
+the AVX2 build (``GHMPC_BLASFEO=generic``): the A/B of docs/control.md, "BLASFEO".
 
-Run: .venv/bin/python benchmarks/bench_mpc.py [--steps 240]
+Each configuration runs in a child process of its own. With ``--repeat R`` each
+configuration's closed loop runs R times, the configurations taken in turn (A, B, ..., A,
+B, ...), and each step's time is the least of its R repeats': the
+host's speed varies by up to 1.8x within minutes (``machine.calibration``), and a slower host
+only adds time; the path (statuses, iterations) is the same in every repeat
+(``repeats_identical``).
+
+Run: .venv/bin/python benchmarks/bench_mpc.py [--steps 240] [--repeat 3]
      [--configs fast30,ref30,fast60,ref60,fast_day,ref_day,fast30_generic]
 """
 
@@ -27,6 +33,7 @@ import sys
 import time
 from collections import Counter
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from machine import calibration, machine_info  # benchmarks/ is the script's folder
@@ -70,17 +77,23 @@ CONFIGS = {
 GENERIC = {"fast30_generic": "fast30", "fast60_generic": "fast60"}
 
 
-def bench_child(name: str, steps: int) -> dict[str, object]:
-    """``bench(GENERIC[name])`` in a child process with ``GHMPC_BLASFEO=generic``."""
-    env = {**os.environ, "GHMPC_BLASFEO": "generic"}
-    out = subprocess.run([sys.executable, __file__, "--one", GENERIC[name], "--steps",
-                          str(steps)], capture_output=True, text=True, env=env, check=True)
+def bench_child(name: str, steps: int) -> dict[str, Any]:
+    """:func:`bench` of configuration ``name`` in a child process of its own (``GHMPC_BLASFEO
+    =generic`` for :data:`GENERIC`'s): one configuration's solvers do not slow another's
+    (fast30 after IPOPT's ref30 in one process: 6.0-6.5 ms where it took 5.75 alone)."""
+    env = dict(os.environ)
+    if name in GENERIC:
+        env["GHMPC_BLASFEO"] = "generic"
+    out = subprocess.run([sys.executable, __file__, "--one", GENERIC.get(name, name),
+                          "--raw", "--steps", str(steps)], capture_output=True, text=True,
+                         env=env, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
-    if name in GENERIC:
-        return bench_child(name, steps)
+    """One closed loop of ``steps`` steps of configuration ``name``: what it did (statuses,
+    iterations, hand-overs) and, under ``"raw"``, its per-step times (:func:`summarise`
+    turns them into the file's statistics)."""
     cfg = CONFIGS[name]
     model = GreenhouseModel()
     settings = MPCSettings(dt=dt, **cfg)  # type: ignore[arg-type]
@@ -110,15 +123,14 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
         if dec.status == "Solve_Succeeded" and "t_wall_qp" in st and st["iter_count"]:
             qp_ms.append(1e3 * st["t_wall_qp"] / st["iter_count"])
             qp_iters.append(st["qp_iterations"] / st["iter_count"])
-        elif "IPOPT after SQP" in dec.status:
-            handovers.append({"step": k, "ms": 1e3 * dec.solve_time_s,
-                              "iterations": dec.iterations, "status": dec.status})
+        else:
+            qp_ms.append(float("nan"))
+        if "IPOPT after SQP" in dec.status:
+            handovers.append({"step": k, "iterations": dec.iterations, "status": dec.status})
         t_p = time.perf_counter()
         x = sim.step(x, dec.u, D[k])
         plant.append(time.perf_counter() - t_p)
     run = time.perf_counter() - t_run
-    solve_a = np.array(solve)
-    per_step = run / steps
     return {
         "config": cfg,
         "grid": settings.describe_grid(),
@@ -128,11 +140,6 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
         "load_average_1min_at_end": os.getloadavg()[0],
         "steps": steps,
         "build_s": build,
-        "solve_ms": {"median": 1e3 * float(np.median(solve_a)), "mean": 1e3 * float(solve_a.mean()),
-                     "p95": 1e3 * float(np.percentile(solve_a, 95)),
-                     "p99": 1e3 * float(np.percentile(solve_a, 99)), "max": 1e3 * float(solve_a.max())},
-        "cpu_ms": {"median": 1e3 * float(np.median(cpu)), "mean": 1e3 * float(np.mean(cpu)),
-                   "p99": 1e3 * float(np.percentile(cpu, 99))},
         "iterations": {"median": float(np.median(iters)), "mean": float(np.mean(iters)),
                        "max": int(np.max(iters))},
         "converged_share": float(np.mean(conv)),
@@ -143,15 +150,37 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
         "statuses": dict(Counter(status)),
         # steps by iterations (the SQP's own steps, or IPOPT's per solve)
         "iterations_histogram": {str(k): v for k, v in sorted(Counter(iters).items())},
-        # the fast path's QP per SQP iteration (condensing, convexification, HPIPM, expansion)
-        # and HPIPM's interior-point iterations per QP, medians over its own steps
-        "qp_ms_per_sqp_iteration": float(np.median(qp_ms)) if qp_ms else None,
+        # HPIPM's interior-point iterations per QP, median over the SQP's own steps
         "hpipm_iterations_per_qp": float(np.median(qp_iters)) if qp_iters else None,
         "handovers": handovers,
+        "first_step_status": status[0],
+        "raw": {"solve": solve, "cpu": cpu, "evals": evals, "plant": plant, "qp_ms": qp_ms,
+                "run": run},
+    }
+
+
+def summarise(r: dict[str, Any]) -> dict[str, Any]:
+    """``r`` with its per-step times (``r["raw"]``) replaced by their statistics."""
+    raw = r.pop("raw")
+    solve_a, steps = np.array(raw["solve"]), len(raw["solve"])
+    cpu, evals, plant = np.array(raw["cpu"]), np.array(raw["evals"]), np.array(raw["plant"])
+    qp = np.array(raw["qp_ms"])
+    run = raw["run"]
+    per_step = run / steps
+    for h in r["handovers"]:
+        h["ms"] = 1e3 * float(solve_a[h["step"]])
+    r.update({
+        "solve_ms": {"median": 1e3 * float(np.median(solve_a)), "mean": 1e3 * float(solve_a.mean()),
+                     "p95": 1e3 * float(np.percentile(solve_a, 95)),
+                     "p99": 1e3 * float(np.percentile(solve_a, 99)), "max": 1e3 * float(solve_a.max())},
+        "cpu_ms": {"median": 1e3 * float(np.median(cpu)), "mean": 1e3 * float(np.mean(cpu)),
+                   "p99": 1e3 * float(np.percentile(cpu, 99))},
+        # the fast path's QP per SQP iteration (condensing, convexification, HPIPM,
+        # expansion), median over the SQP's own steps
+        "qp_ms_per_sqp_iteration": float(np.nanmedian(qp)) if np.isfinite(qp).any() else None,
         # the first step: the cold start (the SQP from the rolled-out guess, or IPOPT where
         # that stops short), solvers built on first use included
         "first_step_ms": 1e3 * float(solve_a[0]),
-        "first_step_status": status[0],
         "solve_ms_after_first_step": {
             "median": 1e3 * float(np.median(solve_a[1:])),
             "p99": 1e3 * float(np.percentile(solve_a[1:], 99)),
@@ -167,7 +196,27 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
         # once per 240 steps: the later steps' mean wall time per step times 10,800, plus it
         "projected_15_days_min_first_step_once": float(
             ((run - solve_a[0]) / (steps - 1) * 10800 + solve_a[0]) / 60.0),
-    }
+    })
+    return r
+
+
+def fastest(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Repeats of one configuration's closed loop as one: each step's time the least of its
+    repeats' (a host that slows down adds time, it never removes any), the run's time the
+    shortest; the rest is the first repeat's, and ``repeats_identical`` says whether every
+    repeat took the same path (statuses and iterations step by step)."""
+    first = runs[0]
+    out = dict(first)
+    raws = [r["raw"] for r in runs]
+    out["raw"] = {key: (min(x["run"] for x in raws) if key == "run" else
+                        np.fmin.reduce([np.asarray(x[key], float) for x in raws]).tolist())
+                  for key in first["raw"]}
+    out["repeats"] = len(runs)
+    out["repeats_identical"] = all(r["statuses"] == first["statuses"] and
+                                   r["iterations_histogram"] == first["iterations_histogram"]
+                                   for r in runs)
+    out["load_average_1min_at_end"] = runs[-1]["load_average_1min_at_end"]
+    return out
 
 
 TARGETS = {"N30_median_ms": 5, "N30_p99_ms": 20, "N30_converged": 0.995,
@@ -226,15 +275,25 @@ def main() -> None:
     ap.add_argument("--configs",
                     default="fast30,ref30,fast60,ref60,fast_day,ref_day,fast_day_sliding,"
                             "fast30_generic")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="closed loops per configuration, the configurations taken in turn; "
+                         "each step's time the least of its repeats'")
     ap.add_argument("--one", help=argparse.SUPPRESS)  # one config, its JSON on stdout
+    ap.add_argument("--raw", action="store_true", help=argparse.SUPPRESS)  # with its raw times
     args = ap.parse_args()
     if args.one:
-        print(json.dumps(bench(args.one, args.steps)))
+        r = bench(args.one, args.steps)
+        print(json.dumps(r if args.raw else summarise(r)))
         return
     at_start = calibration()
+    names = [name.strip() for name in args.configs.split(",")]
+    done: dict[str, list[dict[str, Any]]] = {name: [] for name in names}
+    for _ in range(max(1, args.repeat)):
+        for name in names:
+            done[name].append(bench_child(name, args.steps))
     results = {}
-    for name in args.configs.split(","):
-        results[name] = bench(name.strip(), args.steps)
+    for name in names:
+        results[name] = summarise(fastest(done[name]))
         print(name, json.dumps(results[name], indent=1))
     prev = json.loads(OUT.read_text()) if OUT.exists() else {}
     prev.setdefault("runs", {}).update(results)

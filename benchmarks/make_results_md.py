@@ -575,11 +575,13 @@ _PY = ".venv/bin/python"
 #: One section per results file (by stem), in the page's order.
 SECTIONS: dict[str, Section] = {
     "mpc": Section(
-        "One MPC step", f"{_PY} benchmarks/bench_mpc.py --steps 240",
+        "One MPC step", f"{_PY} benchmarks/bench_mpc.py --steps 240 --repeat 3",
         "Per-step solve time, iterations and convergence of the economic MPC over the first "
         "240 steps of the offline default (default greenhouse, dt = 120 s, collocation), for "
         "the fast path (`fast*`: structured SQP with HPIPM, the default), IPOPT (`ref*`) and "
-        "the fast path on casadi's generic BLASFEO (`*_generic`), all in one invocation.",
+        "the fast path on casadi's generic BLASFEO (`*_generic`), all in one invocation; with "
+        "`--repeat 3` each closed loop runs three times, the configurations in turn, and each "
+        "step's time is the least of its three.",
         mpc_tables),
     "sqp_limits": Section(
         "Which preset field slows the fast path", f"{_PY} benchmarks/bench_sqp_limits.py",
