@@ -141,18 +141,22 @@ def test_a_polish_never_ends_below_the_stitched_plan():
                     s.n_steps, window=(4, 2), polish=-1)
 
 
-def test_a_solve_cut_short_is_never_below_its_guide():
+def test_a_solve_cut_short_is_never_below_its_guide(caplog):
     """Windows cut to one IPOPT iteration each: the plan played back is the best feasible
     one, at least the guide's own (its closed loop's inputs and states), and the solve's
-    status is the least converged window's."""
+    status is the least converged window's. The run's series, loaded for its own MPC, is too
+    short for a day-ahead guide: the guide plans its fine intervals and says so."""
     from ghmpc.control.bound import guide_inputs, solve_bound
     from ghmpc.scenario.build import prepare_scenario
 
     s = RunSettings(days=0.05, dt=300.0, offline=True)
     inputs = prepare_scenario(s)
     n = s.n_steps
-    u, states, _, _ = guide_inputs(inputs.model, s.economics, s.limits, s.dt, inputs.x0,
-                                   inputs.series, n, 6)
+    with caplog.at_level("INFO", logger="ghmpc.control.bound"):
+        u, states, _, grid = guide_inputs(inputs.model, s.economics, s.limits, s.dt,
+                                          inputs.x0, inputs.series, n, 6)
+    assert grid == "6 x 300 s (0.5 h)"
+    assert "guide plans 6 x 300 s (0.5 h), not 24 h ahead (the weather ends sooner)" in caplog.text
     sol = solve_bound(inputs.model, s.economics, s.limits, s.dt, inputs.x0, inputs.series, n,
                       guess_inputs=u, guess_states=states, window=(4, 2),
                       ipopt={"max_iter": 1})

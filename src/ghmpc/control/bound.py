@@ -728,8 +728,12 @@ def guide_inputs(model: GreenhouseModel, economics: Economics, limits: Limits, d
 
     room = len(series.times) - n - 1
     st = guide_grid(dt, max(1, min(int(horizon), room)), hours, jit)
+    why = f"an hour is not a whole number of {dt:g} s"
     if st.span_steps > room:
-        st = guide_grid(dt, st.horizon, 0.0, jit)
+        st, why = guide_grid(dt, st.horizon, 0.0, jit), "the weather ends sooner"
+    if st.span_steps * dt < hours * 3600.0 - 1e-6:  # said, as the bound's other steps are
+        log.info("bound: the guide plans %s, not %g h ahead (%s)", st.describe_grid(),
+                 hours, why)
     t0 = time.perf_counter()
     mpc = EconomicMPC(model, st, economics=bound_economics(economics), limits=limits)
     res = run_closed_loop(model, mpc, series, series, n, x0, dt, u0=u_prev)
