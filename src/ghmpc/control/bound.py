@@ -731,9 +731,9 @@ def guide_inputs(model: GreenhouseModel, economics: Economics, limits: Limits, d
     why = f"an hour is not a whole number of {dt:g} s"
     if st.span_steps > room:
         st, why = guide_grid(dt, st.horizon, 0.0, jit), "the weather ends sooner"
-    if st.span_steps * dt < hours * 3600.0 - 1e-6:  # said, as the bound's other steps are
-        log.info("bound: the guide plans %s, not %g h ahead (%s)", st.describe_grid(),
-                 hours, why)
+    if st.span_steps * dt < hours * 3600.0 - 1e-6:  # a weaker first guess: said, not hidden
+        log.warning("bound: the guide plans %s, not %g h ahead (%s)", st.describe_grid(),
+                    hours, why)
     t0 = time.perf_counter()
     mpc = EconomicMPC(model, st, economics=bound_economics(economics), limits=limits)
     res = run_closed_loop(model, mpc, series, series, n, x0, dt, u0=u_prev)
