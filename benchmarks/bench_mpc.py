@@ -86,11 +86,14 @@ def bench_child(name: str, steps: int) -> dict[str, Any]:
         env["GHMPC_BLASFEO"] = "generic"
     out = subprocess.run([sys.executable, __file__, "--one", GENERIC.get(name, name),
                           "--raw", "--steps", str(steps)], capture_output=True, text=True,
-                         env=env, check=True)
+                         env=env)
+    if out.returncode:
+        raise SystemExit(f"bench_mpc: {name} failed (exit {out.returncode}):\n"
+                         + "\n".join(out.stderr.strip().splitlines()[-15:]))
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
+def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, Any]:
     """One closed loop of ``steps`` steps of configuration ``name``: what it did (statuses,
     iterations, hand-overs) and, under ``"raw"``, its per-step times (:func:`summarise`
     turns them into the file's statistics)."""
@@ -156,12 +159,15 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, object]:
         "first_step_status": status[0],
         "raw": {"solve": solve, "cpu": cpu, "evals": evals, "plant": plant, "qp_ms": qp_ms,
                 "run": run},
+        # each step's status and iterations: repeats are combined only along one path
+        "path": [f"{s}/{i}" for s, i in zip(status, iters, strict=True)],
     }
 
 
 def summarise(r: dict[str, Any]) -> dict[str, Any]:
     """``r`` with its per-step times (``r["raw"]``) replaced by their statistics."""
     raw = r.pop("raw")
+    r.pop("path", None)
     solve_a, steps = np.array(raw["solve"]), len(raw["solve"])
     cpu, evals, plant = np.array(raw["cpu"]), np.array(raw["evals"]), np.array(raw["plant"])
     qp = np.array(raw["qp_ms"])
@@ -212,9 +218,7 @@ def fastest(runs: list[dict[str, Any]]) -> dict[str, Any]:
                         np.fmin.reduce([np.asarray(x[key], float) for x in raws]).tolist())
                   for key in first["raw"]}
     out["repeats"] = len(runs)
-    out["repeats_identical"] = all(r["statuses"] == first["statuses"] and
-                                   r["iterations_histogram"] == first["iterations_histogram"]
-                                   for r in runs)
+    out["repeats_identical"] = all(r["path"] == first["path"] for r in runs)
     out["load_average_1min_at_end"] = runs[-1]["load_average_1min_at_end"]
     return out
 
