@@ -46,6 +46,7 @@ def jit_from_env() -> bool | None:
 #: guide (docs/control.md, "A day-ahead horizon"). [h]
 DAY_AHEAD_HOURS = 24.0
 
+
 @dataclass(frozen=True)
 class MPCSettings:
     """Settings of the economic MPC.
@@ -281,5 +282,5 @@ class MPCSettings:
         return 0.0 if self.multirate else 0.5 * self.horizon * self.dt
 
 
-__all__ = ["DAY_AHEAD_HOURS", "JIT_OFF", "JIT_ON", "MPCSettings", "SLACK_UNIT", "SUCCESS", "SolverName",
-           "Transcription", "jit_from_env"]
+__all__ = ["DAY_AHEAD_HOURS", "JIT_OFF", "JIT_ON", "MPCSettings", "SLACK_UNIT", "SUCCESS",
+           "SolverName", "Transcription", "jit_from_env"]
