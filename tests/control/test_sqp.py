@@ -567,20 +567,20 @@ def test_a_nan_in_a_jacobian_stops_the_sqp_as_an_invalid_number(setting):
     mpc = _mpc(model, "hpipm")
     mpc.reset(x0, np.zeros(4))
     x1 = _next_state(model, D, x0, mpc.decide(0, x0, _forecast(D, 0)))
-    real = mpc.solver._evaluate
+    real = mpc.solver._evaluate_now
     calls = []
 
-    def poisoned(w, p):
-        ev = real(w, p)
+    def poisoned(w, p, lam_g=None):
+        ev = real(w, p, lam_g)
         calls.append(1)
-        # the first is the point after the first step (the start's came with its Hessian),
-        # whose multipliers are estimated from it
-        if len(calls) == 1:
+        # the second is the point after the first step (the first is the start), whose
+        # multipliers are estimated from it
+        if len(calls) == 2:
             ev["jac"] = ev["jac"].copy()
             ev["jac"][0, 0, 0] = np.nan
         return ev
 
-    mpc.solver._evaluate = poisoned  # type: ignore[method-assign]
+    mpc.solver._evaluate_now = poisoned  # type: ignore[method-assign]
     dec = mpc.decide(1, x1, _forecast(D, 1))
     assert mpc.solver.stats()["return_status"] == "Invalid_Number_Detected"
     assert "IPOPT after SQP: Invalid_Number_Detected" in dec.status
@@ -626,3 +626,87 @@ def test_the_warm_start_keeps_the_plans_end_at_the_end(setting):
         np.testing.assert_allclose(new[lay.z(k)][:11], old[lay.z(k)][:11] + drift, atol=1e-12)
     np.testing.assert_array_equal(new[lay.w(N - 1)][: lay.nu + lay.n_s],
                                   old[lay.w(N - 1)][: lay.nu + lay.n_s])
+
+
+def test_a_sweep_takes_up_a_soft_limits_excess_with_one_evaluation(setting):
+    """A control moved off the plan moves the states the sweep computes, and with them a soft
+    limit's excess where that limit is exceeded (here RH after the first interval): the
+    limit's slack takes it up, predicted from the rows' linearisation, so that the swept
+    point is evaluated once and every row holds; where the prediction leaves a row violated
+    (a larger move) it is corrected again, with a second evaluation."""
+    from ghmpc.ocp.feasibility import max_violation
+
+    model, D, x0 = setting
+    mpc, captured = _capturing(model)
+    mpc.decide(0, x0, _forecast(D, 0))
+    sqp, warm, lay = mpc.solver, mpc._warm, mpc.ocp.layout
+    args = {k: np.asarray(captured[k]) for k in ("p", "lbx", "ubx", "lbg", "ubg")}
+    slack = lay.w(0).start + lay.slacks.start + 3  # the RH limit's, at the first interval
+    assert warm["x"][slack] > 0.1  # the start is humid: that limit is exceeded
+    fan = lay.w(0).start
+    calls = []
+    real = sqp._evaluate
+
+    def counted(w, p):
+        calls.append(1)
+        return real(w, p)
+
+    sqp._evaluate = counted  # type: ignore[method-assign]
+    for move, evaluations in ((-1e-4, 1), (-0.3, 2)):
+        w = warm["x"].copy()
+        w[fan] += move  # less ventilation: more humid air after the first interval
+        ev = real(w, args["p"])
+        calls.clear()
+        swept = sqp._sweep(w, ev, args["p"], args["lbx"], args["ubx"], args["lbg"], args["ubg"])
+        assert swept is not None
+        w_s, ev_s = swept
+        assert len(calls) == evaluations
+        assert w_s[slack] > warm["x"][slack]  # the slack took up the extra humidity
+        # the soft limits' rows hold at the swept point (a large move leaves the dynamics
+        # violated after the one Newton step: that is for the QP to finish)
+        limit_rows = (np.arange(N)[:, None] * sqp.ng + sqp.n_eq + sqp._elastic[0]).ravel()
+        assert np.max(ev_s["g"][limit_rows] - args["ubg"][limit_rows]) <= 1e-9
+        if evaluations == 1:
+            assert max_violation(w_s, ev_s["g"], args["lbx"], args["ubx"], args["lbg"],
+                                 args["ubg"]) <= 1e-6
+
+
+def test_a_later_iterate_comes_with_its_hessian_where_the_last_solve_needed_one(setting):
+    """Where the last solve went on from an iteration, that iteration's point is evaluated
+    with its Hessian in one call (``fused_hessian``) instead of the two calls it takes apart;
+    the iterations and the solution are those of the separate calls."""
+    from dataclasses import replace
+
+    model, D, x0 = setting
+    mpc, captured = _capturing(model)
+    mpc.reset(x0, np.zeros(4))
+    x1 = _next_state(model, D, x0, mpc.decide(0, x0, _forecast(D, 0)))
+    x1[7] *= 1.02  # the plant's air 2 % more humid than planned: more than one iteration
+    dec = mpc.decide(1, x1, _forecast(D, 1))
+    assert dec.status == "Solve_Succeeded"
+    args = dict(captured)  # the SQP's arguments at step 1
+    sqp = mpc.solver
+    calls = []
+    real = sqp._hessian
+
+    def counted(ev, lam_g):
+        calls.append(1)
+        return real(ev, lam_g)
+
+    sqp._hessian = counted  # type: ignore[method-assign]
+    runs = {}
+    for fused in (False, True):
+        sqp.opt = replace(sqp.opt, fused_hessian=fused)
+        sqp(**args)  # the last solve: the same step
+        calls.clear()
+        out = sqp(**args)
+        runs[fused] = (out, sqp.stats(), len(calls))
+    apart, fused = runs[False], runs[True]
+    iters = apart[1]["iter_count"]
+    assert iters >= 2 and apart[1]["success"]
+    assert (fused[1]["iter_count"], fused[1]["return_status"]) == (iters, "Solve_Succeeded")
+    assert apart[2] == iters - 1 and fused[2] == 0  # Hessians computed apart from the point
+    # two points within the tolerance of one optimum, whose inputs' curvature is small:
+    # the plans agree to 1e-5 (scaled; 1e-3 % of an input) and their costs to 1e-9
+    np.testing.assert_allclose(fused[0]["x"], apart[0]["x"], atol=1e-5)
+    assert fused[0]["f"] == pytest.approx(apart[0]["f"], rel=1e-9, abs=1e-9)

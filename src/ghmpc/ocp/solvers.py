@@ -152,6 +152,10 @@ class SQPOptions:
     #: 10 or fewer, up to 5x fewer, in every measurement of docs/control.md (item 3 of the
     #: fast path)
     row_penalty: float = 30.0
+    #: evaluate an iterate after the first with its Hessian in one call where the last
+    #: solve needed a QP from that iteration on (the day-ahead grid's second of two
+    #: iterations; the Hessian then at the QP's multipliers, not the first-order estimate)
+    fused_hessian: bool = True
 
 
 BackendOptions = IpoptOptions | SqpMethodOptions | FatropOptions

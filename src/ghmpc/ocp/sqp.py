@@ -115,7 +115,9 @@ class StructuredSQP:
         lam = ca.SX.sym("lam", ng)
         g, cost = stage(y[:nz], y[nz: nz + nw], y[nz + nw:], d, sig)
         jac_sp = ca.jacobian(g, y)
-        jac = ca.densify(jac_sp)
+        # transposed (ny x ng, column-major): the mapped output is then (n, ng, ny) C-ordered,
+        # the layout every stage-wise kernel reads, with no copy of the (largest) output
+        jac = ca.densify(jac_sp).T
         # the dependent variables must be defined by the equalities
         dep = jac_sp[:n_eq, ns:].sparsity()
         if n_eq and ca.sprank(dep) < n_eq:
@@ -150,6 +152,7 @@ class StructuredSQP:
         self._build_qp()
         self._stats: dict[str, object] = {}
         self._parts = dict.fromkeys(PARTS, 0.0)
+        self._last_iter = 0  # the iterations of the last solve
         # numba's machine code loaded now (compiled on the first use on a machine, while the
         # C compiler runs): it cost the first step 0.2 s otherwise (measured)
         kernels.warm()
@@ -158,9 +161,10 @@ class StructuredSQP:
         # fresh outputs per call: an evaluation's arrays outlive the next one (a swept or a
         # shortened step is evaluated beside the iterate), and writing them in place saves
         # copying them
-        self._stage_map = _Buffered(funcs[0].map(n), fresh=True)
-        self._hess_map = _Buffered(funcs[1].map(n), fresh=True)
-        self._terminal = _Buffered(funcs[2], fresh=True) if terminal is not None else None
+        self._stage_map = _Buffered(funcs[0].map(n), fresh=True, reuse=True)
+        self._hess_map = _Buffered(funcs[1].map(n), fresh=True, reuse=True)
+        self._terminal = (_Buffered(funcs[2], fresh=True, reuse=True) if terminal is not None
+                          else None)
 
     # ------------------------------------------------------------------ QP structure
     def _build_qp(self) -> None:
@@ -238,7 +242,7 @@ class StructuredSQP:
             g, jac, cost, grad, H = self._hess_map(Y, D[:, :n], S, lam_g.reshape(n, ng).T)
         out: dict[str, Any] = {
             "g": g,  # (ng, n) column-major: stage-wise, the NLP's row order
-            "jac": jac.reshape(n, ny, ng).transpose(0, 2, 1),  # (n, ng, ny)
+            "jac": jac.reshape(n, ng, ny),  # C-contiguous
             "cost": cost, "grad": grad.reshape(n, ny),  # (n, ny)
             "Y": Y, "D": D, "S": S}
         if lam_g is not None:
@@ -343,7 +347,9 @@ class StructuredSQP:
         pr = du = pr_start = du_start = np.inf
         for it in range(opt.max_iter + 1):
             te = time.perf_counter()
-            if it == 0 and opt.max_iter > 0:  # with its Hessian (see __init__)
+            if opt.max_iter > 0 and (it == 0 or (opt.fused_hessian and it < self._last_iter)):
+                # with its Hessian (see __init__); a later iterate too where the last solve
+                # went on from it: the Hessian then comes at the QP's multipliers
                 ev = self._timed("hessian", self._evaluate_now, w, p, lam_g)
             else:
                 ev = self._evaluate(w, p)
@@ -423,6 +429,7 @@ class StructuredSQP:
             last = (w, lam_g, lam_x, dw, lam_g_new, lam_x_new)
             w = np.clip(w + dw, lbx, ubx)
             lam_g, lam_x = lam_g_new, lam_x_new
+        self._last_iter = it
         self._stats = {
             "return_status": status, "success": status == "Solve_Succeeded",
             "iter_count": it, "qp_iterations": qp_iters, "primal_residual": pr,
@@ -501,28 +508,49 @@ class StructuredSQP:
         w_s = w.copy()
         w_s[self._y_idx[:, self.ns:].ravel()] += dr.ravel()
         w_s = np.clip(w_s, lbx, ubx)
+        rows = self._elastic[0]
+        if rows.size:
+            # an inequality row with its own elastic control (a soft limit's slack) that the
+            # moved states violate: that control takes up the violation (the row is linear in
+            # it), as it would in the QP's step. The rows at the moved point to first order
+            # along the move (what is left is of the order of the move squared), so that one
+            # evaluation serves; where that leaves a row violated, it is corrected again
+            dy = (w_s - w)[self._y_idx]
+            J = ev["jac"][:, n_eq + rows, :]
+            g_lin = ev["g"].reshape(n, ng)[:, n_eq + rows] + _mat_vec(J, dy)
+            w_s = self._take_up(w_s, g_lin, ev["jac"], lbg, ubg, lbx, ubx)
         ev_s = self._evaluate(w_s, p)
         if not (np.all(np.isfinite(ev_s["g"])) and np.all(np.isfinite(ev_s["grad"]))):
             return None
-        rows, cols = self._elastic
         if rows.size:
-            # an inequality row with its own elastic control (a soft limit's slack) that the
-            # moved states now violate: that control takes up the violation (the row is linear
-            # in it), as it would in the QP's step
             g = ev_s["g"].reshape(n, ng)[:, n_eq + rows]
-            lo = lbg.reshape(n, ng)[:, n_eq + rows]
-            hi = ubg.reshape(n, ng)[:, n_eq + rows]
-            a = ev_s["jac"][:, n_eq + rows, cols]
-            viol = np.where(g > hi, hi - g, np.where(g < lo, lo - g, 0.0))
-            if np.any(viol != 0.0):
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    shift = np.where((viol != 0.0) & (a != 0.0), viol / a, 0.0)
-                idx = self._y_idx[:, cols]
-                w_s[idx] = np.clip(w_s[idx] + shift, lbx[idx], ubx[idx])
+            left = max(float(np.max(g - ubg.reshape(n, ng)[:, n_eq + rows], initial=0.0)),
+                       float(np.max(lbg.reshape(n, ng)[:, n_eq + rows] - g, initial=0.0)))
+            if left > 0.1 * self.opt.tol_pr:
+                w_s = self._take_up(w_s, g, ev_s["jac"], lbg, ubg, lbx, ubx)
                 ev_s = self._evaluate(w_s, p)
                 if not (np.all(np.isfinite(ev_s["g"])) and np.all(np.isfinite(ev_s["grad"]))):
                     return None
         return w_s, ev_s
+
+    def _take_up(self, w: np.ndarray, g: np.ndarray, jac: np.ndarray, lbg: np.ndarray,
+                 ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> np.ndarray:
+        """``w`` with each elastic control moved so that its row, whose values are ``g``
+        (n, rows) and whose Jacobian is ``jac``, is back within its bounds."""
+        n, ng, n_eq = self.n, self.ng, self.n_eq
+        rows, cols = self._elastic
+        lo = lbg.reshape(n, ng)[:, n_eq + rows]
+        hi = ubg.reshape(n, ng)[:, n_eq + rows]
+        viol = np.where(g > hi, hi - g, np.where(g < lo, lo - g, 0.0))
+        if not np.any(viol != 0.0):
+            return w
+        a = jac[:, n_eq + rows, cols]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            shift = np.where((viol != 0.0) & (a != 0.0), viol / a, 0.0)
+        w = w.copy()
+        idx = self._y_idx[:, cols]
+        w[idx] = np.clip(w[idx] + shift, lbx[idx], ubx[idx])
+        return w
 
     def _solve_qp(self, w: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
                   ubg: np.ndarray, Hr: np.ndarray, gr: np.ndarray, Gr: np.ndarray,
@@ -688,22 +716,29 @@ class _Buffered:
     """A CasADi Function evaluated in place on numpy arrays (``Function.buffer``): converting
     its dense outputs to numpy cost more than evaluating them (3 ms against 0.4 ms per
     horizon, measured). Outputs are reused: each call overwrites the previous results; with
-    ``fresh``, each call writes new arrays, which stay the caller's. The buffer is made anew
-    per call (36 us): HPIPM's interface returned the first QP's solution again when one
-    buffer was re-evaluated with new inputs."""
+    ``fresh``, each call writes new arrays, which stay the caller's. With ``reuse`` (the
+    compiled stage functions) one buffer serves every call, its inputs and outputs set anew
+    each time (a new buffer costs 19 us, 7 of them a step at N = 30, measured); HPIPM's
+    buffer is made anew per call: its interface returned the first QP's solution again when
+    one buffer was re-evaluated with new inputs."""
 
-    def __init__(self, f: ca.Function, fresh: bool = False) -> None:
+    def __init__(self, f: ca.Function, fresh: bool = False, reuse: bool = False) -> None:
         self.f = f
         self.fresh = fresh
+        self.reuse = reuse
         self._n_in = [f.nnz_in(i) for i in range(f.n_in())]
         self._n_out = [f.nnz_out(i) for i in range(f.n_out())]
         self.out = [np.zeros(k) for k in self._n_out]
         self._buf: Any = None
+        self._pair: tuple[ca.FunctionBuffer, Any] | None = None
 
     def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
         if self.fresh:
             self.out = [np.empty(k) for k in self._n_out]
-        buf, evaluate = self.f.buffer()
+        pair = self._pair if self._pair is not None else self.f.buffer()
+        if self.reuse:
+            self._pair = pair
+        buf, evaluate = pair
         keep = []
         for i, a in enumerate(args):
             arr = np.ascontiguousarray(np.asarray(a, float).ravel(order="F"))
