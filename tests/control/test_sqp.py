@@ -628,6 +628,19 @@ def test_the_warm_start_keeps_the_plans_end_at_the_end(setting):
                                   old[lay.w(N - 1)][: lay.nu + lay.n_s])
 
 
+def _count_calls(obj, name):
+    """The list that records each call of ``obj``'s method ``name`` from now on."""
+    calls: list[int] = []
+    real = getattr(obj, name)
+
+    def counted(*args):
+        calls.append(1)
+        return real(*args)
+
+    setattr(obj, name, counted)
+    return calls
+
+
 def test_a_sweep_takes_up_a_soft_limits_excess_with_one_evaluation(setting):
     """A control moved off the plan moves the states the sweep computes, and with them a soft
     limit's excess where that limit is exceeded (here RH after the first interval): the
@@ -644,14 +657,8 @@ def test_a_sweep_takes_up_a_soft_limits_excess_with_one_evaluation(setting):
     slack = lay.w(0).start + lay.slacks.start + 3  # the RH limit's, at the first interval
     assert warm["x"][slack] > 0.1  # the start is humid: that limit is exceeded
     fan = lay.w(0).start
-    calls = []
     real = sqp._evaluate
-
-    def counted(w, p):
-        calls.append(1)
-        return real(w, p)
-
-    sqp._evaluate = counted  # type: ignore[method-assign]
+    calls = _count_calls(sqp, "_evaluate")
     for move, evaluations in ((-1e-4, 1), (-0.3, 2)):
         w = warm["x"].copy()
         w[fan] += move  # less ventilation: more humid air after the first interval
@@ -686,14 +693,7 @@ def test_a_later_iterate_comes_with_its_hessian_where_the_last_solve_needed_one(
     assert dec.status == "Solve_Succeeded"
     args = dict(captured)  # the SQP's arguments at step 1
     sqp = mpc.solver
-    calls = []
-    real = sqp._hessian
-
-    def counted(ev, lam_g):
-        calls.append(1)
-        return real(ev, lam_g)
-
-    sqp._hessian = counted  # type: ignore[method-assign]
+    calls = _count_calls(sqp, "_hessian")
     runs = {}
     for fused in (False, True):
         sqp.opt = replace(sqp.opt, fused_hessian=fused)
