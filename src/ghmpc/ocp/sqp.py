@@ -152,7 +152,9 @@ class StructuredSQP:
         self._build_qp()
         self._stats: dict[str, object] = {}
         self._parts = dict.fromkeys(PARTS, 0.0)
-        self._last_iter = 0  # the iterations of the last solve
+        #: the iterations of the last solve, which ``fused_hessian`` follows (a controller's
+        #: checkpoint keeps it, so that a resumed run repeats the uninterrupted one)
+        self.last_iter = 0
         # numba's machine code loaded now (compiled on the first use on a machine, while the
         # C compiler runs): it cost the first step 0.2 s otherwise (measured)
         kernels.warm()
@@ -347,7 +349,7 @@ class StructuredSQP:
         pr = du = pr_start = du_start = np.inf
         for it in range(opt.max_iter + 1):
             te = time.perf_counter()
-            if opt.max_iter > 0 and (it == 0 or (opt.fused_hessian and it < self._last_iter)):
+            if opt.max_iter > 0 and (it == 0 or (opt.fused_hessian and it < self.last_iter)):
                 # with its Hessian (see __init__); a later iterate too where the last solve
                 # went on from it: the Hessian then comes at the QP's multipliers
                 ev = self._timed("hessian", self._evaluate_now, w, p, lam_g)
@@ -429,7 +431,7 @@ class StructuredSQP:
             last = (w, lam_g, lam_x, dw, lam_g_new, lam_x_new)
             w = np.clip(w + dw, lbx, ubx)
             lam_g, lam_x = lam_g_new, lam_x_new
-        self._last_iter = it
+        self.last_iter = it
         self._stats = {
             "return_status": status, "success": status == "Solve_Succeeded",
             "iter_count": it, "qp_iterations": qp_iters, "primal_residual": pr,

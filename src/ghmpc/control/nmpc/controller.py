@@ -242,6 +242,8 @@ class EconomicMPC:
         self._warm = None
         self._u_prev = np.asarray(u_prev, float).copy()
         self.counters = self.ladder.counters = Counters()
+        if hasattr(self.ladder.solver, "last_iter"):  # the same run whatever ran before it
+            self.ladder.solver.last_iter = 0
 
     def decide(self, k: int, x: np.ndarray, forecast: Forecast) -> Decision:
         """Solve the OCP from state ``x`` with the forecast for the next N intervals."""
@@ -325,10 +327,14 @@ class EconomicMPC:
 
     # ------------------------------------------------------------------ persistence (resume)
     def get_state(self) -> dict[str, np.ndarray]:
-        """Warm start and previous input, for checkpoints."""
+        """Warm start, previous input and the structured SQP's own history (the iterations
+        of its last solve), for checkpoints."""
         out = {"u_prev": self._u_prev.copy()}
         if self._warm is not None:
             out.update({f"warm_{k}": v.copy() for k, v in self._warm.items()})
+        last = getattr(self.ladder.solver, "last_iter", None)
+        if last is not None:
+            out["sqp_last_iter"] = np.array([last], np.int64)
         return out
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
@@ -338,6 +344,8 @@ class EconomicMPC:
                           for k in ("x", "lam_x", "lam_g")}
         else:
             self._warm = None
+        if "sqp_last_iter" in state and hasattr(self.ladder.solver, "last_iter"):
+            self.ladder.solver.last_iter = int(np.asarray(state["sqp_last_iter"]).ravel()[0])
 
 
 def _shift(vec: np.ndarray, block: int, stages: int | None = None) -> np.ndarray:
