@@ -112,10 +112,13 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, Any]:
     load_start = os.getloadavg()[0]
     solve, cpu, iters, conv, evals, plant, status = [], [], [], [], [], [], []
     qp_ms, qp_iters, handovers = [], [], []  # the fast path: per SQP iteration, hand-overs
+    builds = []  # per step: IPOPT instances built on first use inside its solve [s]
     t_run = time.perf_counter()
     for k in range(steps):
         fc = Forecast(D[k: k + n_h + 1], np.full(n_h + 1, 0.0612), np.full(n_h + 1, 200.0))
+        built = mpc.ladder.build_s
         dec = mpc.decide(k, x, fc)
+        builds.append(mpc.ladder.build_s - built)
         st = mpc.solver.stats()
         evals.append(sum(v for key, v in st.items() if key.startswith("t_wall_nlp")))
         solve.append(dec.solve_time_s)
@@ -158,7 +161,7 @@ def bench(name: str, steps: int, dt: float = 120.0) -> dict[str, Any]:
         "handovers": handovers,
         "first_step_status": status[0],
         "raw": {"solve": solve, "cpu": cpu, "evals": evals, "plant": plant, "qp_ms": qp_ms,
-                "run": run},
+                "builds": builds, "run": run},
         # each step's status and iterations: repeats are combined only along one path
         "path": [f"{s}/{i}" for s, i in zip(status, iters, strict=True)],
     }
@@ -173,6 +176,7 @@ def summarise(r: dict[str, Any]) -> dict[str, Any]:
     qp = np.array(raw["qp_ms"])
     run = raw["run"]
     per_step = run / steps
+    later_builds = float(np.sum(raw.get("builds", [0.0])[1:]))
     for h in r["handovers"]:
         h["ms"] = 1e3 * float(solve_a[h["step"]])
     r.update({
@@ -202,6 +206,14 @@ def summarise(r: dict[str, Any]) -> dict[str, Any]:
         # once per 240 steps: the later steps' mean wall time per step times 10,800, plus it
         "projected_15_days_min_first_step_once": float(
             ((run - solve_a[0]) / (steps - 1) * 10800 + solve_a[0]) / 60.0),
+        # IPOPT instances built on first use after the first step (the fast path's hand-over
+        # and fallback solvers, at their first use) [s]: once a run, like the first step
+        "later_builds_s": later_builds,
+        # the first step and those builds counted once: the later steps' mean wall time
+        # without the builds times 10,800, plus both
+        "projected_15_days_min_one_time_once": float(
+            ((run - solve_a[0] - later_builds) / (steps - 1) * 10800 + solve_a[0]
+             + later_builds) / 60.0),
     })
     return r
 
@@ -269,6 +281,10 @@ def against_targets(runs: dict[str, dict]) -> dict[str, object]:
         row["projected_15_days_min_first_step_once"] = once
         row["15_days_first_step_once_met"] = bool(once is not None and
                                                   once <= TARGETS["15_days_min"])
+        one_time = r.get("projected_15_days_min_one_time_once")
+        row["projected_15_days_min_one_time_once"] = one_time
+        row["15_days_one_time_once_met"] = bool(one_time is not None and
+                                                one_time <= TARGETS["15_days_min"])
         out[name] = row
     return out
 

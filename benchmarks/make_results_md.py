@@ -143,7 +143,9 @@ def _solve_row(name: str, r: Json, runs: Json) -> list[str]:
             f"{fmt(it.get('median'), 'g')} / {fmt(it.get('mean'), '.1f')}",
             pct(r.get("converged_share")),
             "–" if took is None else f"{took} of {r.get('steps')}",
-            fmt(r.get("projected_15_days_min_first_step_once", r.get("projected_15_days_min"))),
+            fmt(r.get("projected_15_days_min_one_time_once",
+                      r.get("projected_15_days_min_first_step_once",
+                            r.get("projected_15_days_min")))),
             fmt(ratio, ".1f", "×")]
 
 
@@ -152,7 +154,8 @@ def mpc_tables(d: Json) -> list[Table]:
     configs = list(get(d, "against_targets", "configs") or [])
     head = ["configuration", "median / mean / p99 solve [ms]", "p99 after the first step [ms]",
             "first step [ms]", "iterations median / mean", "converged", "steps IPOPT took over",
-            "15 days, projected [min]", "IPOPT median / this (same horizon)"]
+            "15 days, projected (one-time costs once) [min]",
+            "IPOPT median / this (same horizon)"]
     out: list[Table] = [("The script's default configurations (one invocation)", head,
                          [_solve_row(n, runs[n], runs) for n in configs if n in runs])]
     others = [n for n in runs if n not in configs]
@@ -174,16 +177,16 @@ def mpc_tables(d: Json) -> list[Table]:
             ["N = 30 converged", f"≥ {pct(t.get('N30_converged'))}",
              yes(get(met, "fast30", "converged_met"))],
             ["N = 60 median", f"≤ {t.get('N60_median_ms')} ms", yes(get(met, "fast60", "median_met"))],
-            ["15 days (first step once)", f"≤ {t.get('15_days_min')} min",
-             yes(get(met, "fast30", "15_days_first_step_once_met"))]]
+            ["15 days (one-time costs once)", f"≤ {t.get('15_days_min')} min",
+             yes(get(met, "fast30", "15_days_one_time_once_met"))]]
     if "first_step_ms" in t:
         rows.insert(3, ["N = 30 first step", f"≤ {t.get('first_step_ms')} ms",
                         yes(get(met, "fast30", "first_step_met"))])
     if "day_median_ms" in t:
         rows += [["day-ahead median", f"≤ {t.get('day_median_ms')} ms",
                   yes(get(met, "fast_day", "median_met"))],
-                 ["day-ahead 15 days (first step once)", f"≤ {t.get('15_days_min')} min",
-                  yes(get(met, "fast_day", "15_days_first_step_once_met"))]]
+                 ["day-ahead 15 days (one-time costs once)", f"≤ {t.get('15_days_min')} min",
+                  yes(get(met, "fast_day", "15_days_one_time_once_met"))]]
     out.append(("Targets, the fast path (`fast30`, `fast60`, `fast_day`)",
                 ["target", "limit", "met"], rows))
     return out

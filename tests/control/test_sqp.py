@@ -452,8 +452,16 @@ def test_ipopt_instances_are_built_on_first_use_and_only_the_fallback_expanded(s
         return real(args, solver)
 
     mpc.ladder._solve = fail_warm  # type: ignore[method-assign]
+    built = mpc.ladder.build_s
+    assert built > 0.0  # the start's build, timed
     dec = mpc.decide(1, x1, _forecast(D, 1))
     assert "IPOPT after SQP" in dec.status and dec.converged
+    # the hand-over's and the fallback's builds are timed too (a run's one-time costs), and
+    # a step that reuses them builds nothing
+    built_again = mpc.ladder.build_s
+    assert built_again > built
+    mpc.decide(2, _next_state(model, D, x1, dec), _forecast(D, 2))
+    assert mpc.ladder.build_s == built_again
     for solver in (mpc.ladder._ipopt_handover,):
         assert solver.get_function("nlp_f").class_name() == "MXFunction"
         assert solver.get_function("nlp_g").class_name() == "MXFunction"

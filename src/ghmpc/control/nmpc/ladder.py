@@ -18,6 +18,7 @@ Each rung's result is an :class:`Outcome`; what happened is counted in :class:`C
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from typing import Any
@@ -111,6 +112,9 @@ class SolveLadder:
         self._ipopt: Any = None
         self._ipopt_start: Any = None
         self._ipopt_handover: Any = None
+        #: wall time [s] spent building IPOPT instances on first use, inside a step's solve
+        #: (a one-time cost of a run, which benchmarks/bench_mpc.py counts once)
+        self.build_s = 0.0
         #: the IterateWatch of each IPOPT instance, by id of the solver
         self._watches: dict[int, IterateWatch] = {}
         #: constraint violation of an applied best feasible iterate (its residuals are not
@@ -199,13 +203,13 @@ class SolveLadder:
         ipopt = replace(self.settings, solver="ipopt")
         if kind == "handover":
             if self._ipopt_handover is None:
-                self._ipopt_handover, _ = self._make_nlpsol(
+                self._ipopt_handover, _ = self._build(
                     ipopt, expand=False, near_tol=ipopt.handover_near,
                     backend=ipopt_handover_options(ipopt))
             return self._ipopt_handover
         if kind == "start":
             if self._ipopt_start is None:
-                self._ipopt_start, note = self._make_nlpsol(ipopt, expand=False)
+                self._ipopt_start, note = self._build(ipopt, expand=False)
                 self.derivatives += f"; IPOPT start and fallback: {note}"
             return self._ipopt_start
         if kind != "fallback":
@@ -214,10 +218,18 @@ class SolveLadder:
             # on the fast path its nearly feasible iterates may be repaired (_salvage), and it
             # does not stop at the acceptable level as soon as the reference
             fast = self.settings.solver == "hpipm"
-            self._ipopt, _ = self._make_nlpsol(
+            self._ipopt, _ = self._build(
                 ipopt, near_tol=ipopt.handover_near if fast else None,
                 backend=ipopt_fallback_options(ipopt) if fast else None)
         return self._ipopt
+
+    def _build(self, *args: Any, **kw: Any) -> tuple[Any, str]:
+        """:meth:`_make_nlpsol`, its wall time added to :attr:`build_s`."""
+        t = time.perf_counter()
+        try:
+            return self._make_nlpsol(*args, **kw)
+        finally:
+            self.build_s += time.perf_counter() - t
 
     # ------------------------------------------------------------------ the ladder
     def solve(self, args: dict[str, object], warm: bool,
