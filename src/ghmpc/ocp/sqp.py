@@ -520,35 +520,39 @@ class StructuredSQP:
             dy = (w_s - w)[self._y_idx]
             J = ev["jac"][:, n_eq + rows, :]
             g_lin = ev["g"].reshape(n, ng)[:, n_eq + rows] + _mat_vec(J, dy)
-            w_s = self._take_up(w_s, g_lin, ev["jac"], lbg, ubg, lbx, ubx)
+            w_s = self._take_up(w_s, self._elastic_excess(g_lin, lbg, ubg), ev["jac"], lbx,
+                                ubx)
         ev_s = self._evaluate(w_s, p)
         if not (np.all(np.isfinite(ev_s["g"])) and np.all(np.isfinite(ev_s["grad"]))):
             return None
         if rows.size:
-            g = ev_s["g"].reshape(n, ng)[:, n_eq + rows]
-            left = max(float(np.max(g - ubg.reshape(n, ng)[:, n_eq + rows], initial=0.0)),
-                       float(np.max(lbg.reshape(n, ng)[:, n_eq + rows] - g, initial=0.0)))
-            if left > 0.1 * self.opt.tol_pr:
-                w_s = self._take_up(w_s, g, ev_s["jac"], lbg, ubg, lbx, ubx)
+            excess = self._elastic_excess(ev_s["g"].reshape(n, ng)[:, n_eq + rows], lbg, ubg)
+            if np.max(np.abs(excess)) > 0.1 * self.opt.tol_pr:
+                w_s = self._take_up(w_s, excess, ev_s["jac"], lbx, ubx)
                 ev_s = self._evaluate(w_s, p)
                 if not (np.all(np.isfinite(ev_s["g"])) and np.all(np.isfinite(ev_s["grad"]))):
                     return None
         return w_s, ev_s
 
-    def _take_up(self, w: np.ndarray, g: np.ndarray, jac: np.ndarray, lbg: np.ndarray,
-                 ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> np.ndarray:
-        """``w`` with each elastic control moved so that its row, whose values are ``g``
-        (n, rows) and whose Jacobian is ``jac``, is back within its bounds."""
+    def _elastic_excess(self, g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray) -> np.ndarray:
+        """How far each elastic control's row, whose values are ``g`` (n, rows), lies
+        outside its bounds, signed as the move back in (0 within them)."""
         n, ng, n_eq = self.n, self.ng, self.n_eq
-        rows, cols = self._elastic
+        rows = self._elastic[0]
         lo = lbg.reshape(n, ng)[:, n_eq + rows]
         hi = ubg.reshape(n, ng)[:, n_eq + rows]
-        viol = np.where(g > hi, hi - g, np.where(g < lo, lo - g, 0.0))
-        if not np.any(viol != 0.0):
+        return np.where(g > hi, hi - g, np.where(g < lo, lo - g, 0.0))
+
+    def _take_up(self, w: np.ndarray, excess: np.ndarray, jac: np.ndarray, lbx: np.ndarray,
+                 ubx: np.ndarray) -> np.ndarray:
+        """``w`` with each elastic control moved by what brings its row back within its
+        bounds (:meth:`_elastic_excess`; the row is linear in it, its entry in ``jac``)."""
+        if not np.any(excess != 0.0):
             return w
-        a = jac[:, n_eq + rows, cols]
+        rows, cols = self._elastic
+        a = jac[:, self.n_eq + rows, cols]
         with np.errstate(divide="ignore", invalid="ignore"):
-            shift = np.where((viol != 0.0) & (a != 0.0), viol / a, 0.0)
+            shift = np.where((excess != 0.0) & (a != 0.0), excess / a, 0.0)
         w = w.copy()
         idx = self._y_idx[:, cols]
         w[idx] = np.clip(w[idx] + shift, lbx[idx], ubx[idx])
